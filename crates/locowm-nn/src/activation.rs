@@ -1,0 +1,129 @@
+//! ELU and a vectorisable `exp`.
+//!
+//! libm's scalar `expf` cannot be auto-vectorised and halves the forward speed of an ELU
+//! network, so [`exp_fast`] is a branch-free Cody–Waite range reduction plus a degree-6
+//! polynomial, written only with operations LLVM vectorises (mul, add, magic-number
+//! rounding, integer shifts). The loops run inside `pulp::Arch::dispatch`, which compiles
+//! them for the best instruction set the CPU offers (AVX-512, AVX2+FMA, or SSE2).
+
+/// `exp(x)` for `x` in `[-87.3, 88.3]` with relative error below 2e-7; inputs outside are
+/// clamped, so the result is always finite and positive.
+#[inline(always)]
+pub fn exp_fast(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding it rounds to the nearest integer
+    let x = x.clamp(-87.3, 88.3);
+    let n = (x * LOG2E + ROUND) - ROUND;
+    let r = x - n * LN2_HI - n * LN2_LO;
+    // Taylor/minimax coefficients of e^r on |r| <= ln2/2 (Cephes expf).
+    let mut p = 1.987_569_1e-4_f32;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 5.000_000_1e-1;
+    let e = (p * r * r + r) + 1.0;
+    let bits = ((n as i32 + 127) as u32) << 23;
+    e * f32::from_bits(bits)
+}
+
+/// ELU with α = 1: `x` for `x > 0`, `exp(x) − 1` otherwise.
+#[inline(always)]
+pub fn elu(x: f32) -> f32 {
+    let neg = exp_fast(x.min(0.0)) - 1.0;
+    if x > 0.0 { x } else { neg }
+}
+
+/// Adds `bias` to every row of the row-major `rows × bias.len()` matrix `y`, then applies
+/// ELU in place when `activate` is set.
+pub fn bias_act_rows(y: &mut [f32], bias: &[f32], activate: bool) {
+    let cols = bias.len();
+    debug_assert_eq!(y.len() % cols.max(1), 0);
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            for row in y.chunks_exact_mut(cols) {
+                if activate {
+                    for (v, b) in row.iter_mut().zip(bias) {
+                        *v = elu(*v + *b);
+                    }
+                } else {
+                    for (v, b) in row.iter_mut().zip(bias) {
+                        *v += *b;
+                    }
+                }
+            }
+        },
+    );
+}
+
+/// Multiplies the upstream gradient `g` in place by ELU's derivative, written in terms of
+/// the layer's *output* `a = elu(z)`: `1` where `a > 0`, `a + 1 = exp(z)` elsewhere.
+pub fn elu_backward_from_output(g: &mut [f32], a: &[f32]) {
+    debug_assert_eq!(g.len(), a.len());
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            for (g, a) in g.iter_mut().zip(a) {
+                let d = if *a > 0.0 { 1.0 } else { *a + 1.0 };
+                *g *= d;
+            }
+        },
+    );
+}
+
+/// Adds the column sums of the row-major `rows × acc.len()` matrix `m` into `acc`.
+pub fn add_column_sums(acc: &mut [f32], m: &[f32]) {
+    let cols = acc.len();
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            for row in m.chunks_exact(cols) {
+                for (a, v) in acc.iter_mut().zip(row) {
+                    *a += *v;
+                }
+            }
+        },
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_fast_matches_libm() {
+        let mut worst = 0.0f32;
+        let mut x = -87.0f32;
+        while x < 88.3 {
+            let rel = ((exp_fast(x) - x.exp()) / x.exp()).abs();
+            worst = worst.max(rel);
+            x += 0.0137;
+        }
+        assert!(worst < 3e-7, "worst relative error {worst}");
+        assert_eq!(exp_fast(0.0), 1.0);
+        assert!(exp_fast(-1e9) > 0.0 && exp_fast(1e9).is_finite());
+    }
+
+    #[test]
+    fn elu_hand_values() {
+        assert_eq!(elu(2.0), 2.0);
+        assert_eq!(elu(0.0), 0.0);
+        assert!((elu(-1.0) - (-0.632_120_56)).abs() < 1e-6);
+        assert!((elu(-100.0) + 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn elu_derivative_from_output() {
+        let z = [-2.0f32, -0.5, 0.5, 3.0];
+        let a: Vec<f32> = z.iter().map(|&v| elu(v)).collect();
+        let mut g = [1.0f32; 4];
+        elu_backward_from_output(&mut g, &a);
+        for (gi, zi) in g.iter().zip(z) {
+            let want = if zi > 0.0 { 1.0 } else { zi.exp() };
+            assert!((gi - want).abs() < 1e-6);
+        }
+    }
+}

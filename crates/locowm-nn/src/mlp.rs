@@ -1,0 +1,341 @@
+//! The multilayer perceptron: `Linear → ELU → … → Linear`, PyTorch layouts and init.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef};
+use rand::Rng;
+
+use crate::activation::{add_column_sums, bias_act_rows, elu, elu_backward_from_output};
+use crate::error::NnError;
+use crate::par::{Parallelism, for_row_blocks, for_row_blocks_zip};
+
+/// The architecture of an [`Mlp`]: layer widths from input to output, ELU between layers.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MlpConfig {
+    /// `[input, hidden…, output]`; at least two entries, none zero.
+    pub sizes: Vec<usize>,
+    /// Initialise the output layer's weights and bias to exactly zero (the residual
+    /// adapter's trick: its first output is 0).
+    pub zero_init_output: bool,
+}
+
+impl MlpConfig {
+    /// An MLP with PyTorch's default initialisation everywhere.
+    pub fn new(sizes: &[usize]) -> Self {
+        Self { sizes: sizes.to_vec(), zero_init_output: false }
+    }
+
+    /// Checks the sizes; `what` names the network in the error.
+    pub fn validate(&self, what: &str) -> Result<(), NnError> {
+        if self.sizes.len() < 2 || self.sizes.contains(&0) {
+            return Err(NnError::Config {
+                what: what.to_string(),
+                reason: format!(
+                    "layer sizes must have at least two non-zero entries, got {:?}",
+                    self.sizes
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A dense ELU network. Parameters live in one flat buffer, layer by layer, each as the
+/// PyTorch `nn.Linear` weight `[out, in]` (row-major) followed by its bias `[out]`, so an
+/// optimiser or a gradient-norm clip sees one slice.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mlp {
+    sizes: Vec<usize>,
+    params: Vec<f32>,
+    /// `(weight offset, bias offset)` into `params` for each layer.
+    offsets: Vec<(usize, usize)>,
+}
+
+/// Scratch for batched forward and backward passes, sized once for a maximum batch.
+/// Reusing it means a training step allocates nothing.
+#[derive(Clone, Debug)]
+pub struct MlpWorkspace {
+    capacity: usize,
+    /// Output of each layer (post-activation for hidden layers), `capacity × width`.
+    acts: Vec<Vec<f32>>,
+    grad_a: Vec<f32>,
+    grad_b: Vec<f32>,
+    ones: Vec<f32>,
+}
+
+impl MlpWorkspace {
+    /// The largest batch this workspace serves.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+}
+
+fn offsets_for(sizes: &[usize]) -> (Vec<(usize, usize)>, usize) {
+    let mut offsets = Vec::with_capacity(sizes.len() - 1);
+    let mut at = 0;
+    for w in sizes.windows(2) {
+        let (fan_in, fan_out) = (w[0], w[1]);
+        offsets.push((at, at + fan_in * fan_out));
+        at += fan_in * fan_out + fan_out;
+    }
+    (offsets, at)
+}
+
+impl Mlp {
+    /// Builds a network with PyTorch's default `nn.Linear` initialisation: weights and
+    /// biases uniform in `±1/√fan_in` (kaiming-uniform with a = √5), drawn layer by layer,
+    /// weight before bias, from `rng`.
+    ///
+    /// # Panics
+    /// If `config` fails [`MlpConfig::validate`].
+    pub fn new(config: &MlpConfig, rng: &mut impl Rng) -> Self {
+        config.validate("mlp").expect("invalid MlpConfig");
+        let (offsets, len) = offsets_for(&config.sizes);
+        let mut params = vec![0.0f32; len];
+        let layers = offsets.len();
+        for (l, w) in config.sizes.windows(2).enumerate() {
+            let (fan_in, fan_out) = (w[0], w[1]);
+            let (wo, bo) = offsets[l];
+            if config.zero_init_output && l + 1 == layers {
+                continue;
+            }
+            let bound = 1.0 / (fan_in as f32).sqrt();
+            for p in &mut params[wo..bo + fan_out] {
+                *p = rng.random_range(-bound..bound);
+            }
+        }
+        Self { sizes: config.sizes.clone(), params, offsets }
+    }
+
+    /// Builds a network from a flat parameter vector in this type's layout.
+    pub fn from_params(sizes: &[usize], params: Vec<f32>) -> Result<Self, NnError> {
+        let config = MlpConfig::new(sizes);
+        config.validate("mlp")?;
+        let (offsets, len) = offsets_for(sizes);
+        if params.len() != len {
+            return Err(NnError::Config {
+                what: "mlp".into(),
+                reason: format!("{sizes:?} needs {len} parameters, got {}", params.len()),
+            });
+        }
+        Ok(Self { sizes: sizes.to_vec(), params, offsets })
+    }
+
+    /// Layer widths `[input, hidden…, output]`.
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        *self.sizes.last().unwrap()
+    }
+    /// Number of linear layers.
+    pub fn num_layers(&self) -> usize {
+        self.offsets.len()
+    }
+    /// All parameters, flat.
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+    /// All parameters, flat and mutable (for an optimiser).
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+    /// Layer `l`'s weight `[out, in]` (row-major) and bias `[out]`.
+    pub fn layer(&self, l: usize) -> (&[f32], &[f32]) {
+        let (wo, bo) = self.offsets[l];
+        let out = self.sizes[l + 1];
+        (&self.params[wo..bo], &self.params[bo..bo + out])
+    }
+    /// Mutable view of layer `l`'s weight and bias.
+    pub fn layer_mut(&mut self, l: usize) -> (&mut [f32], &mut [f32]) {
+        let (wo, bo) = self.offsets[l];
+        let out = self.sizes[l + 1];
+        let (w, b) = self.params[wo..bo + out].split_at_mut(bo - wo);
+        (w, b)
+    }
+
+    /// Scratch for batches of up to `capacity` rows.
+    pub fn workspace(&self, capacity: usize) -> MlpWorkspace {
+        let widest = *self.sizes.iter().max().unwrap();
+        MlpWorkspace {
+            capacity,
+            acts: self.sizes[1..].iter().map(|&w| vec![0.0; capacity * w]).collect(),
+            grad_a: vec![0.0; capacity * widest],
+            grad_b: vec![0.0; capacity * widest],
+            ones: vec![1.0; capacity],
+        }
+    }
+
+    /// Batched forward pass over the row-major `batch × input` matrix `x`. Returns the
+    /// `batch × output` result, which stays in `ws` for a following [`Mlp::backward`].
+    ///
+    /// # Panics
+    /// If `x.len() != batch × input`, or `batch` exceeds the workspace's capacity.
+    pub fn forward<'w>(
+        &self,
+        x: &[f32],
+        batch: usize,
+        ws: &'w mut MlpWorkspace,
+        par: Parallelism,
+    ) -> &'w [f32] {
+        assert_eq!(x.len(), batch * self.input_dim(), "forward: input shape");
+        assert!(batch <= ws.capacity, "forward: batch {batch} > workspace {}", ws.capacity);
+        let last = self.num_layers() - 1;
+        for l in 0..=last {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w, b) = self.layer(l);
+            let (before, after) = ws.acts.split_at_mut(l);
+            let input: &[f32] = if l == 0 { x } else { &before[l - 1][..batch * fan_in] };
+            let out = &mut after[0][..batch * fan_out];
+            matmul(
+                MatMut::from_row_major_slice_mut(out, batch, fan_out),
+                Accum::Replace,
+                MatRef::from_row_major_slice(input, batch, fan_in),
+                MatRef::from_row_major_slice(w, fan_out, fan_in).transpose(),
+                1.0f32,
+                par.faer(),
+            );
+            for_row_blocks(out, fan_out, par, |rows| bias_act_rows(rows, b, l < last));
+        }
+        &ws.acts[last][..batch * self.output_dim()]
+    }
+
+    /// Backward pass for the batch last given to [`Mlp::forward`] with the same `x` and `ws`.
+    /// `dout` is ∂L/∂output (`batch × output`). Writes ∂L/∂params into `grads` (overwriting;
+    /// same layout as [`Mlp::params`]) and, when `dx` is given, ∂L/∂x into it.
+    ///
+    /// # Panics
+    /// On any shape mismatch.
+    pub fn backward(
+        &self,
+        x: &[f32],
+        batch: usize,
+        ws: &mut MlpWorkspace,
+        dout: &[f32],
+        grads: &mut [f32],
+        mut dx: Option<&mut [f32]>,
+        par: Parallelism,
+    ) {
+        assert_eq!(x.len(), batch * self.input_dim(), "backward: input shape");
+        assert_eq!(dout.len(), batch * self.output_dim(), "backward: dout shape");
+        assert_eq!(grads.len(), self.params.len(), "backward: grads length");
+        if let Some(dx) = dx.as_deref() {
+            assert_eq!(dx.len(), x.len(), "backward: dx shape");
+        }
+        let last = self.num_layers() - 1;
+        let MlpWorkspace { acts, grad_a, grad_b, ones, .. } = ws;
+        let (mut cur, mut next) = (grad_a, grad_b);
+        cur[..dout.len()].copy_from_slice(dout);
+        for l in (0..=last).rev() {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (wo, bo) = self.offsets[l];
+            let dz = &mut cur[..batch * fan_out];
+            if l < last {
+                // ∂L/∂z = ∂L/∂a ⊙ elu'(z), with elu' read off the stored output a.
+                for_row_blocks_zip(dz, fan_out, &acts[l][..batch * fan_out], fan_out, par, |g, a| {
+                    elu_backward_from_output(g, a)
+                });
+            }
+            let dz: &[f32] = dz;
+            let input: &[f32] = if l == 0 { x } else { &acts[l - 1][..batch * fan_in] };
+            let dz_mat = MatRef::from_row_major_slice(dz, batch, fan_out);
+            let (gw, gb) = grads[wo..bo + fan_out].split_at_mut(bo - wo);
+            // dW = dzᵀ · input   ([out, batch] · [batch, in])
+            matmul(
+                MatMut::from_row_major_slice_mut(gw, fan_out, fan_in),
+                Accum::Replace,
+                dz_mat.transpose(),
+                MatRef::from_row_major_slice(input, batch, fan_in),
+                1.0f32,
+                par.faer(),
+            );
+            // db = 1ᵀ · dz
+            if batch >= 64 {
+                matmul(
+                    MatMut::from_row_major_slice_mut(gb, 1, fan_out),
+                    Accum::Replace,
+                    MatRef::from_row_major_slice(&ones[..batch], 1, batch),
+                    dz_mat,
+                    1.0f32,
+                    par.faer(),
+                );
+            } else {
+                gb.fill(0.0);
+                add_column_sums(gb, dz);
+            }
+            // ∂L/∂input = dz · W   ([batch, out] · [out, in])
+            let want_dx = l > 0 || dx.is_some();
+            if want_dx {
+                let dst: &mut [f32] = if l == 0 {
+                    dx.as_deref_mut().unwrap()
+                } else {
+                    &mut next[..batch * fan_in]
+                };
+                matmul(
+                    MatMut::from_row_major_slice_mut(dst, batch, fan_in),
+                    Accum::Replace,
+                    dz_mat,
+                    MatRef::from_row_major_slice(&self.params[wo..bo], fan_out, fan_in),
+                    1.0f32,
+                    par.faer(),
+                );
+            }
+            std::mem::swap(&mut cur, &mut next);
+        }
+    }
+
+    /// Batch-1 inference: allocation-free, single-threaded, and independent of faer's
+    /// blocking, so it is the path for per-step control. Uses `ws.acts` as scratch.
+    ///
+    /// # Panics
+    /// If `x.len() != input` or the workspace was built for another network.
+    pub fn forward_one<'w>(&self, x: &[f32], ws: &'w mut MlpWorkspace) -> &'w [f32] {
+        assert_eq!(x.len(), self.input_dim(), "forward_one: input shape");
+        assert!(ws.capacity >= 1);
+        let last = self.num_layers() - 1;
+        for l in 0..=last {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w, b) = self.layer(l);
+            let (before, after) = ws.acts.split_at_mut(l);
+            let input: &[f32] = if l == 0 { x } else { &before[l - 1][..fan_in] };
+            let out = &mut after[0][..fan_out];
+            matvec_bias(out, w, input, b);
+            if l < last {
+                for v in out.iter_mut() {
+                    *v = elu(*v);
+                }
+            }
+        }
+        &ws.acts[last][..self.output_dim()]
+    }
+}
+
+/// `out = W·x + b` for a row-major `W` of shape `[out.len(), x.len()]`, with eight
+/// independent accumulators per row so LLVM can vectorise the dot products.
+fn matvec_bias(out: &mut [f32], w: &[f32], x: &[f32], b: &[f32]) {
+    let n = x.len();
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            for ((o, row), bias) in out.iter_mut().zip(w.chunks_exact(n)).zip(b) {
+                let mut acc = [0.0f32; 16];
+                let (rc, rr) = row.split_at(n - n % 16);
+                let (xc, xr) = x.split_at(n - n % 16);
+                for (r16, x16) in rc.chunks_exact(16).zip(xc.chunks_exact(16)) {
+                    for k in 0..16 {
+                        acc[k] += r16[k] * x16[k];
+                    }
+                }
+                let mut s = 0.0f32;
+                for (r, xv) in rr.iter().zip(xr) {
+                    s += r * xv;
+                }
+                *o = acc.iter().sum::<f32>() + s + bias;
+            }
+        },
+    );
+}

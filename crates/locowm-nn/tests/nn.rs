@@ -1,0 +1,219 @@
+//! Integration tests of locowm-nn: gradients against finite differences, batched vs batch-1
+//! inference, initialisation, and safetensors round trips and rejections.
+
+use std::path::Path;
+
+use locowm_nn::{Mlp, MlpConfig, NnError, Parallelism, Rng, SeedableRng, TensorFile};
+
+fn net(sizes: &[usize], seed: u64) -> Mlp {
+    Mlp::new(&MlpConfig::new(sizes), &mut Rng::seed_from_u64(seed))
+}
+
+fn inputs(n: usize, seed: u64) -> Vec<f32> {
+    use locowm_nn::RngExt;
+    let mut r = Rng::seed_from_u64(seed);
+    (0..n).map(|_| r.random_range(-2.0f32..2.0)).collect()
+}
+
+/// L = Σ w ⊙ y with fixed weights w, evaluated in f64 for the finite differences.
+fn loss(m: &Mlp, x: &[f32], batch: usize, w: &[f32]) -> f64 {
+    let mut ws = m.workspace(batch);
+    let y = m.forward(x, batch, &mut ws, Parallelism::Seq);
+    y.iter().zip(w).map(|(a, b)| (*a as f64) * (*b as f64)).sum()
+}
+
+#[test]
+fn gradients_match_finite_differences() {
+    let sizes = [5, 7, 6, 3];
+    let batch = 4;
+    let mut m = net(&sizes, 1);
+    let x = inputs(batch * 5, 2);
+    let w = inputs(batch * 3, 3);
+    let mut ws = m.workspace(batch);
+    m.forward(&x, batch, &mut ws, Parallelism::Seq);
+    let mut g = vec![0.0f32; m.params().len()];
+    let mut dx = vec![0.0f32; x.len()];
+    m.backward(&x, batch, &mut ws, &w, &mut g, Some(&mut dx), Parallelism::Seq);
+
+    let h = 1e-2f32;
+    let mut worst = 0.0f64;
+    for i in 0..m.params().len() {
+        let p0 = m.params()[i];
+        m.params_mut()[i] = p0 + h;
+        let lp = loss(&m, &x, batch, &w);
+        m.params_mut()[i] = p0 - h;
+        let lm = loss(&m, &x, batch, &w);
+        m.params_mut()[i] = p0;
+        let fd = (lp - lm) / (2.0 * h as f64);
+        worst = worst.max((fd - g[i] as f64).abs() / (1.0 + fd.abs()));
+    }
+    assert!(worst < 2e-3, "parameter gradient error {worst}");
+    let mut worst = 0.0f64;
+    for i in 0..x.len() {
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        xp[i] += h;
+        xm[i] -= h;
+        let fd = (loss(&m, &xp, batch, &w) - loss(&m, &xm, batch, &w)) / (2.0 * h as f64);
+        worst = worst.max((fd - dx[i] as f64).abs() / (1.0 + fd.abs()));
+    }
+    assert!(worst < 2e-3, "input gradient error {worst}");
+}
+
+#[test]
+fn batch_one_path_matches_batched_forward() {
+    let m = net(&[262, 512, 256, 128, 16], 4);
+    let batch = 8;
+    let x = inputs(batch * 262, 5);
+    let mut ws = m.workspace(batch);
+    let y = m.forward(&x, batch, &mut ws, Parallelism::Seq).to_vec();
+    let mut ws1 = m.workspace(1);
+    for r in 0..batch {
+        let y1 = m.forward_one(&x[r * 262..(r + 1) * 262], &mut ws1);
+        for (a, b) in y1.iter().zip(&y[r * 16..(r + 1) * 16]) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn parallel_forward_and_backward_equal_sequential() {
+    let m = net(&[64, 128, 32], 6);
+    let batch = 1024;
+    let x = inputs(batch * 64, 7);
+    let dout = inputs(batch * 32, 8);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let run = |par: Parallelism| {
+        let mut ws = m.workspace(batch);
+        let y = m.forward(&x, batch, &mut ws, par).to_vec();
+        let mut g = vec![0.0f32; m.params().len()];
+        m.backward(&x, batch, &mut ws, &dout, &mut g, None, par);
+        (y, g)
+    };
+    let (ys, gs) = run(Parallelism::Seq);
+    let (yp, gp) = pool.install(|| run(Parallelism::Rayon(2)));
+    let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(u, v)| (u - v).abs() <= 1e-4 * (1.0 + u.abs()));
+    assert!(close(&ys, &yp));
+    assert!(close(&gs, &gp));
+}
+
+#[test]
+fn init_follows_pytorch_bounds_and_zero_output() {
+    let m = net(&[100, 50, 4], 9);
+    let (w0, b0) = m.layer(0);
+    assert!(w0.iter().chain(b0).all(|v| v.abs() <= 0.1));
+    assert!(w0.iter().any(|v| v.abs() > 0.09), "uses the full ±1/√fan_in range");
+    let cfg = MlpConfig { sizes: vec![10, 8, 3], zero_init_output: true };
+    let z = Mlp::new(&cfg, &mut Rng::seed_from_u64(1));
+    let mut ws = z.workspace(1);
+    assert!(z.forward_one(&inputs(10, 1), &mut ws).iter().all(|&v| v == 0.0));
+    let (w1, _) = z.layer(0);
+    assert!(w1.iter().any(|&v| v != 0.0));
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("locowm-nn-test-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn save_load_round_trip_is_bit_exact() {
+    let m = net(&[262, 512, 256, 128, 16], 10);
+    let p = tmp("rt.safetensors");
+    m.save(&p).unwrap();
+    let back = Mlp::load(&p).unwrap();
+    assert_eq!(m.sizes(), back.sizes());
+    assert!(m.params().iter().zip(back.params()).all(|(a, b)| a.to_bits() == b.to_bits()));
+    let f = TensorFile::load(&p).unwrap();
+    assert_eq!(f.tensors["0.weight"].shape, vec![512, 262]);
+    assert_eq!(f.tensors["6.bias"].shape, vec![16]);
+    assert_eq!(f.metadata["architecture"], "[262,512,256,128,16]");
+    assert_eq!(f.metadata["activation"], "elu");
+}
+
+fn expect_err(p: &Path, field: &str) {
+    match Mlp::load(p) {
+        Err(NnError::Checkpoint { field: f, .. }) => assert_eq!(f, field, "wrong field reported"),
+        other => panic!("expected a checkpoint error on {field}, got {other:?}"),
+    }
+}
+
+#[test]
+fn malformed_files_are_rejected_with_the_field() {
+    let m = net(&[4, 3, 2], 11);
+    let good = tmp("good.safetensors");
+    m.save(&good).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+
+    let p = tmp("trunc.safetensors");
+    std::fs::write(&p, &bytes[..bytes.len() - 5]).unwrap();
+    expect_err(&p, "file");
+    std::fs::write(&p, &bytes[..3]).unwrap();
+    expect_err(&p, "file");
+    expect_err(&tmp("does-not-exist.safetensors"), "file");
+
+    let mut f = TensorFile::load(&good).unwrap();
+    let t = f.tensors.remove("2.weight").unwrap();
+    f.tensors.insert("2.weight".into(), locowm_nn::Tensor { shape: vec![3, 2], data: t.data });
+    let p = tmp("shape.safetensors");
+    f.save(&p).unwrap();
+    expect_err(&p, "2.weight");
+
+    let mut f = TensorFile::load(&good).unwrap();
+    let t = f.tensors.remove("0.bias").unwrap();
+    f.tensors.insert("0.b".into(), t);
+    let p = tmp("name.safetensors");
+    f.save(&p).unwrap();
+    expect_err(&p, "0.bias");
+
+    let mut f = TensorFile::load(&good).unwrap();
+    f.metadata.insert("activation".into(), "relu".into());
+    let p = tmp("act.safetensors");
+    f.save(&p).unwrap();
+    expect_err(&p, "activation");
+
+    // a valid safetensors file whose tensor is f64
+    let data = [0u8; 8 * 6];
+    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F64, vec![3, 2], &data).unwrap();
+    let bytes = safetensors::serialize([("2.weight", view)], None).unwrap();
+    let p = tmp("dtype.safetensors");
+    std::fs::write(&p, bytes).unwrap();
+    expect_err(&p, "2.weight");
+}
+
+/// Loads our file into `torch.nn.Sequential` and compares a forward pass to 1e-5.
+/// Runs only with `LOCOWM_PYTHON_TESTS=1` (it needs torch and safetensors; see
+/// `bench/python/setup.sh`). `LOCOWM_PYTHON` picks the interpreter.
+#[test]
+fn torch_sequential_loads_our_file() {
+    if std::env::var("LOCOWM_PYTHON_TESTS").as_deref() != Ok("1") {
+        eprintln!("skipped: set LOCOWM_PYTHON_TESTS=1 to run the PyTorch interop test");
+        return;
+    }
+    let m = net(&[262, 512, 256, 128, 16], 12);
+    let p = tmp("torch.safetensors");
+    m.save(&p).unwrap();
+    let batch = 16;
+    let x = inputs(batch * 262, 13);
+    let mut ws = m.workspace(batch);
+    let y = m.forward(&x, batch, &mut ws, Parallelism::Seq).to_vec();
+    let mut io = TensorFile::default();
+    io.insert("x", &[batch, 262], &x);
+    io.insert("y", &[batch, 16], &y);
+    let io_path = tmp("io.safetensors");
+    io.save(&io_path).unwrap();
+    let python = std::env::var("LOCOWM_PYTHON").unwrap_or_else(|_| "python3".into());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/torch_interop.py");
+    let out = std::process::Command::new(python)
+        .arg(script)
+        .arg(&p)
+        .arg(&io_path)
+        .output()
+        .expect("running python");
+    assert!(
+        out.status.success(),
+        "torch interop failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
