@@ -67,6 +67,12 @@ impl MlpWorkspace {
     pub fn capacity(&self) -> usize {
         self.capacity
     }
+
+    /// The output of the last forward pass over `batch` rows.
+    pub fn output(&self, batch: usize) -> &[f32] {
+        let last = self.acts.last().unwrap();
+        &last[..batch * (last.len() / self.capacity)]
+    }
 }
 
 fn offsets_for(sizes: &[usize]) -> (Vec<(usize, usize)>, usize) {

@@ -1,0 +1,150 @@
+//! Every PPO hyperparameter in one struct, loaded from TOML with unknown keys rejected.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::PpoError;
+
+/// PPO settings. Defaults are LocoWM's (locowm-reference-facts §7), which are rsl_rl 2.3's
+/// plus the value clamp.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Control steps collected per environment per iteration (rsl_rl `num_steps_per_env`).
+    pub steps_per_env: usize,
+    /// Passes over the rollout per update.
+    pub epochs: usize,
+    /// Minibatches per epoch; the rollout is split by one permutation per update.
+    pub minibatches: usize,
+    /// Discount γ.
+    pub gamma: f32,
+    /// GAE λ.
+    pub lambda: f32,
+    /// Starting learning rate.
+    pub learning_rate: f32,
+    /// `"adaptive"` (KL-driven, rsl_rl) or `"fixed"`.
+    pub schedule: Schedule,
+    /// Target KL for the adaptive schedule.
+    pub desired_kl: f32,
+    /// Lower bound of the adaptive learning rate.
+    pub lr_min: f32,
+    /// Upper bound of the adaptive learning rate.
+    pub lr_max: f32,
+    /// Factor the adaptive rule multiplies or divides by.
+    pub lr_factor: f32,
+    /// Ratio clip ε (also the value clip).
+    pub clip: f32,
+    /// Clamp on log(π_new/π_old) before exp.
+    pub log_ratio_clamp: f32,
+    /// Use the clipped value loss.
+    pub clipped_value_loss: bool,
+    /// Clamp returns and old/new values to `[lo, hi]` before the value loss (LocoWM's
+    /// `[-5, 10]`); `None` disables it.
+    pub value_clamp: Option<[f32; 2]>,
+    /// Value-loss coefficient.
+    pub value_coef: f32,
+    /// Entropy-bonus coefficient.
+    pub entropy_coef: f32,
+    /// Global gradient-norm clip over all trained parameters.
+    pub max_grad_norm: f32,
+    /// Normalise advantages once over the whole rollout.
+    pub normalize_advantage: bool,
+}
+
+/// Learning-rate schedule.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Schedule {
+    /// rsl_rl's KL-adaptive rule, checked every minibatch.
+    Adaptive,
+    /// Constant.
+    Fixed,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            steps_per_env: 24,
+            epochs: 5,
+            minibatches: 4,
+            gamma: 0.99,
+            lambda: 0.95,
+            learning_rate: 1e-3,
+            schedule: Schedule::Adaptive,
+            desired_kl: 0.01,
+            lr_min: 1e-5,
+            lr_max: 1e-2,
+            lr_factor: 1.5,
+            clip: 0.2,
+            log_ratio_clamp: 20.0,
+            clipped_value_loss: true,
+            value_clamp: Some([-5.0, 10.0]),
+            value_coef: 1.0,
+            entropy_coef: 0.01,
+            max_grad_norm: 1.0,
+            normalize_advantage: true,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Parses TOML text; `origin` names the file in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, PpoError> {
+        let cfg: Self = toml::from_str(text)
+            .map_err(|e| PpoError::Config { origin: origin.to_string(), reason: e.to_string() })?;
+        cfg.validate(origin)?;
+        Ok(cfg)
+    }
+
+    /// Reads and parses a TOML file.
+    pub fn from_toml_file(path: &Path) -> Result<Self, PpoError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| PpoError::Config { origin: origin.clone(), reason: e.to_string() })?;
+        Self::from_toml_str(&text, &origin)
+    }
+
+    /// Checks ranges; the error names the field.
+    pub fn validate(&self, origin: &str) -> Result<(), PpoError> {
+        let bad = |field: &str, why: &str| {
+            Err(PpoError::Config { origin: origin.to_string(), reason: format!("{field}: {why}") })
+        };
+        if self.steps_per_env == 0 {
+            return bad("steps_per_env", "must be > 0");
+        }
+        if self.epochs == 0 {
+            return bad("epochs", "must be > 0");
+        }
+        if self.minibatches == 0 {
+            return bad("minibatches", "must be > 0");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.lambda) {
+            return bad("lambda", "must be in [0, 1]");
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return bad("learning_rate", "must be a positive number");
+        }
+        if !(self.lr_min > 0.0 && self.lr_min <= self.lr_max) {
+            return bad("lr_min", "must be > 0 and <= lr_max");
+        }
+        if self.lr_factor <= 1.0 {
+            return bad("lr_factor", "must be > 1");
+        }
+        if !(self.clip > 0.0) {
+            return bad("clip", "must be > 0");
+        }
+        if let Some([lo, hi]) = self.value_clamp
+            && !(lo < hi)
+        {
+            return bad("value_clamp", "needs lo < hi");
+        }
+        if !(self.max_grad_norm > 0.0) {
+            return bad("max_grad_norm", "must be > 0");
+        }
+        Ok(())
+    }
+}
