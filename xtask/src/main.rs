@@ -1,1 +1,108 @@
-fn main() {}
+//! `cargo xtask`: the project's automation, one binary with subcommands.
+//!
+//! Heavy subcommands (benchmarks, training) re-run themselves in the release profile, so
+//! `cargo xtask` stays a quick dev build for `ci` while numbers come from optimised code.
+
+mod bench;
+mod ci;
+
+use anyhow::{Result, bail};
+
+const HELP: &str = "\
+cargo xtask <command> [options]
+
+commands:
+  ci                  cargo fmt --check, cargo clippy -D warnings, cargo test (what CI runs)
+  bench nn [--json] [--torch PYTHON]
+                      MLP forward / training throughput (actor 262-512-256-128-16, critic
+                      488-512-256-128-1) on 1 and 2 threads; with --torch, the PyTorch peer
+                      measured in the same run and the ratio
+  bench ppo [--json] [--seeds N] [--steps N]
+                      PPO on Pendulum-v1: deterministic 50-episode return after 200k steps
+                      for seeds 0..3, and wall time
+  help                this text
+";
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(cmd) = args.first() else {
+        print!("{HELP}");
+        return Ok(());
+    };
+    let rest = &args[1..];
+    match cmd.as_str() {
+        "ci" => ci::run(rest),
+        "bench" => {
+            release_or_reexec(&args)?;
+            bench::run(rest)
+        }
+        "help" | "--help" | "-h" => {
+            print!("{HELP}");
+            Ok(())
+        }
+        other => bail!("unknown command {other:?}; run `cargo xtask` for the list"),
+    }
+}
+
+/// In a debug build, re-runs this exact command with `cargo run --release` and exits with
+/// its status; in a release build, returns and lets the command run.
+fn release_or_reexec(args: &[String]) -> Result<()> {
+    if !cfg!(debug_assertions) {
+        return Ok(());
+    }
+    let status = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+        .args(["run", "--quiet", "--release", "--package", "xtask", "--"])
+        .args(args)
+        .status()?;
+    std::process::exit(status.code().unwrap_or(1));
+}
+
+/// A tiny flag parser: `--name value` and boolean `--name`; anything unknown is an error.
+pub(crate) struct Flags {
+    args: Vec<String>,
+}
+
+impl Flags {
+    pub(crate) fn new(args: &[String]) -> Self {
+        Self { args: args.to_vec() }
+    }
+    pub(crate) fn switch(&mut self, name: &str) -> bool {
+        if let Some(i) = self.args.iter().position(|a| a == name) {
+            self.args.remove(i);
+            true
+        } else {
+            false
+        }
+    }
+    pub(crate) fn value(&mut self, name: &str) -> Result<Option<String>> {
+        let Some(i) = self.args.iter().position(|a| a == name) else { return Ok(None) };
+        if i + 1 >= self.args.len() {
+            bail!("{name} needs a value");
+        }
+        let v = self.args.remove(i + 1);
+        self.args.remove(i);
+        Ok(Some(v))
+    }
+    pub(crate) fn parsed<T: std::str::FromStr>(&mut self, name: &str) -> Result<Option<T>>
+    where
+        T::Err: std::fmt::Display,
+    {
+        match self.value(name)? {
+            None => Ok(None),
+            Some(v) => v.parse().map(Some).map_err(|e| anyhow::anyhow!("{name} {v:?}: {e}")),
+        }
+    }
+    pub(crate) fn finish(self) -> Result<()> {
+        if let Some(a) = self.args.first() {
+            bail!("unexpected argument {a:?}; run `cargo xtask` for usage");
+        }
+        Ok(())
+    }
+}

@@ -74,21 +74,6 @@ pub fn elu_backward_from_output(g: &mut [f32], a: &[f32]) {
     );
 }
 
-/// Adds the column sums of the row-major `rows × acc.len()` matrix `m` into `acc`.
-pub fn add_column_sums(acc: &mut [f32], m: &[f32]) {
-    let cols = acc.len();
-    pulp::Arch::new().dispatch(
-        #[inline(always)]
-        || {
-            for row in m.chunks_exact(cols) {
-                for (a, v) in acc.iter_mut().zip(row) {
-                    *a += *v;
-                }
-            }
-        },
-    );
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,9 +4,9 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef};
 use rand::Rng;
 
-use crate::activation::{add_column_sums, bias_act_rows, elu, elu_backward_from_output};
+use crate::activation::{bias_act_rows, elu, elu_backward_from_output};
 use crate::error::NnError;
-use crate::par::{Parallelism, for_row_blocks, for_row_blocks_zip};
+use crate::par::{Parallelism, for_output_blocks, for_row_blocks_zip};
 
 /// The architecture of an [`Mlp`]: layer widths from input to output, ELU between layers.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -197,15 +197,21 @@ impl Mlp {
             let (before, after) = ws.acts.split_at_mut(l);
             let input: &[f32] = if l == 0 { x } else { &before[l - 1][..batch * fan_in] };
             let out = &mut after[0][..batch * fan_out];
-            matmul(
-                MatMut::from_row_major_slice_mut(out, batch, fan_out),
-                Accum::Replace,
-                MatRef::from_row_major_slice(input, batch, fan_in),
-                MatRef::from_row_major_slice(w, fan_out, fan_in).transpose(),
-                1.0f32,
-                par.faer(),
-            );
-            for_row_blocks(out, fan_out, par, |rows| bias_act_rows(rows, b, l < last));
+            let act = l < last;
+            // Rows are independent: each thread runs its block of rows single-threaded,
+            // fusing the product with bias and ELU. No reduction crosses blocks.
+            for_row_blocks_zip(out, fan_out, input, fan_in, par, |o, i| {
+                let rows = o.len() / fan_out;
+                matmul(
+                    MatMut::from_row_major_slice_mut(o, rows, fan_out),
+                    Accum::Replace,
+                    MatRef::from_row_major_slice(i, rows, fan_in),
+                    MatRef::from_row_major_slice(w, fan_out, fan_in).transpose(),
+                    1.0f32,
+                    faer::Par::Seq,
+                );
+                bias_act_rows(o, b, act);
+            });
         }
         &ws.acts[last][..batch * self.output_dim()]
     }
@@ -239,56 +245,53 @@ impl Mlp {
         for l in (0..=last).rev() {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
             let (wo, bo) = self.offsets[l];
-            let dz = &mut cur[..batch * fan_out];
-            if l < last {
-                // ∂L/∂z = ∂L/∂a ⊙ elu'(z), with elu' read off the stored output a.
-                for_row_blocks_zip(dz, fan_out, &acts[l][..batch * fan_out], fan_out, par, |g, a| {
-                    elu_backward_from_output(g, a)
-                });
-            }
-            let dz: &[f32] = dz;
+            // cur holds ∂L/∂z of this layer (ELU' was applied when it was produced).
+            let dz: &[f32] = &cur[..batch * fan_out];
             let input: &[f32] = if l == 0 { x } else { &acts[l - 1][..batch * fan_in] };
-            let dz_mat = MatRef::from_row_major_slice(dz, batch, fan_out);
             let (gw, gb) = grads[wo..bo + fan_out].split_at_mut(bo - wo);
-            // dW = dzᵀ · input   ([out, batch] · [batch, in])
-            matmul(
-                MatMut::from_row_major_slice_mut(gw, fan_out, fan_in),
-                Accum::Replace,
-                dz_mat.transpose(),
-                MatRef::from_row_major_slice(input, batch, fan_in),
-                1.0f32,
-                par.faer(),
-            );
-            // db = 1ᵀ · dz
-            if batch >= 64 {
+            let ones = &ones[..batch];
+            // dW = dzᵀ · input and db = 1ᵀ · dz, split over blocks of output units so no
+            // sum is shared between threads.
+            for_output_blocks(gw, gb, fan_in, batch * fan_out, par, |o0, gw, gb| {
+                let n = gb.len();
+                let dz_blk = MatRef::from_row_major_slice(dz, batch, fan_out).subcols(o0, n);
                 matmul(
-                    MatMut::from_row_major_slice_mut(gb, 1, fan_out),
+                    MatMut::from_row_major_slice_mut(gw, n, fan_in),
                     Accum::Replace,
-                    MatRef::from_row_major_slice(&ones[..batch], 1, batch),
-                    dz_mat,
+                    dz_blk.transpose(),
+                    MatRef::from_row_major_slice(input, batch, fan_in),
                     1.0f32,
-                    par.faer(),
+                    faer::Par::Seq,
                 );
-            } else {
-                gb.fill(0.0);
-                add_column_sums(gb, dz);
+                matmul(
+                    MatMut::from_row_major_slice_mut(gb, 1, n),
+                    Accum::Replace,
+                    MatRef::from_row_major_slice(ones, 1, batch),
+                    dz_blk,
+                    1.0f32,
+                    faer::Par::Seq,
+                );
+            });
+            // ∂L/∂input = dz · W, split over blocks of rows; then ELU' of the layer below.
+            if l == 0 && dx.is_none() {
+                break;
             }
-            // ∂L/∂input = dz · W   ([batch, out] · [out, in])
-            let want_dx = l > 0 || dx.is_some();
-            if want_dx {
-                let dst: &mut [f32] = if l == 0 {
-                    dx.as_deref_mut().unwrap()
-                } else {
-                    &mut next[..batch * fan_in]
-                };
+            let w = &self.params[wo..bo];
+            let dst: &mut [f32] = if l == 0 { dx.as_deref_mut().unwrap() } else { &mut next[..batch * fan_in] };
+            for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| {
+                let rows = d.len() / fan_in;
                 matmul(
-                    MatMut::from_row_major_slice_mut(dst, batch, fan_in),
+                    MatMut::from_row_major_slice_mut(d, rows, fan_in),
                     Accum::Replace,
-                    dz_mat,
-                    MatRef::from_row_major_slice(&self.params[wo..bo], fan_out, fan_in),
+                    MatRef::from_row_major_slice(z, rows, fan_out),
+                    MatRef::from_row_major_slice(w, fan_out, fan_in),
                     1.0f32,
-                    par.faer(),
+                    faer::Par::Seq,
                 );
+            });
+            if l > 0 {
+                let below = &acts[l - 1][..batch * fan_in];
+                for_row_blocks_zip(dst, fan_in, below, fan_in, par, elu_backward_from_output);
             }
             std::mem::swap(&mut cur, &mut next);
         }

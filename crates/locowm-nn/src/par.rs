@@ -25,38 +25,14 @@ impl Parallelism {
             Self::Rayon(n) => n,
         }
     }
-
-    pub(crate) fn faer(self) -> faer::Par {
-        match self.threads() {
-            1 => faer::Par::Seq,
-            n => faer::Par::rayon(n),
-        }
-    }
 }
 
 /// Below this many elements an elementwise pass is not worth splitting across threads.
 const PAR_ELEMS: usize = 1 << 15;
 
-/// Runs `f` on contiguous row blocks of the row-major `data` (`cols` wide), in parallel when
-/// the work is large enough. Row blocks are disjoint, so the result does not depend on the
-/// thread count.
-pub(crate) fn for_row_blocks(
-    data: &mut [f32],
-    cols: usize,
-    par: Parallelism,
-    f: impl Fn(&mut [f32]) + Sync + Send,
-) {
-    let threads = par.threads();
-    if threads <= 1 || data.len() < PAR_ELEMS || cols == 0 {
-        f(data);
-        return;
-    }
-    let rows = data.len() / cols;
-    let rows_per = rows.div_ceil(threads);
-    data.par_chunks_mut(rows_per * cols).for_each(|chunk| f(chunk));
-}
-
-/// Like [`for_row_blocks`], with a matching read-only row block of `other` (same row count).
+/// Runs `f` on contiguous blocks of whole rows of the row-major `data` (`cols` wide) and
+/// the matching rows of `other`, in parallel when the work is large enough. Blocks are
+/// disjoint, so no value depends on how many threads ran.
 pub(crate) fn for_row_blocks_zip(
     data: &mut [f32],
     cols: usize,
@@ -75,4 +51,28 @@ pub(crate) fn for_row_blocks_zip(
     data.par_chunks_mut(rows_per * cols)
         .zip(other.par_chunks(rows_per * other_cols))
         .for_each(|(a, b)| f(a, b));
+}
+
+/// Splits a layer's weight gradient `gw` (`out × fan_in`, row-major) and bias gradient `gb`
+/// (`out`) into blocks of whole output rows and runs `f(first_row, gw_block, gb_block)` on
+/// each, in parallel when the work is large enough. Blocks are disjoint.
+pub(crate) fn for_output_blocks(
+    gw: &mut [f32],
+    gb: &mut [f32],
+    fan_in: usize,
+    work: usize,
+    par: Parallelism,
+    f: impl Fn(usize, &mut [f32], &mut [f32]) + Sync + Send,
+) {
+    let threads = par.threads();
+    let out = gb.len();
+    if threads <= 1 || work < PAR_ELEMS || out < 2 * threads {
+        f(0, gw, gb);
+        return;
+    }
+    let per = out.div_ceil(threads);
+    gw.par_chunks_mut(per * fan_in)
+        .zip(gb.par_chunks_mut(per))
+        .enumerate()
+        .for_each(|(k, (w, b))| f(k * per, w, b));
 }

@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Creates the Python environment for the peer benchmarks and interop tests:
+# PyTorch (CPU use), safetensors, numpy, mcap. Only benches and opt-in tests use it;
+# no locowm crate depends on Python.
+# Usage: bash bench/python/setup.sh [venv dir, default target/pyenv]; prints the python path.
+set -euo pipefail
+dir=${1:-target/pyenv}
+if [ ! -x "$dir/bin/python" ]; then
+  python3 -m venv "$dir"
+fi
+"$dir/bin/python" -m pip install -q --disable-pip-version-check torch safetensors numpy mcap >&2
+echo "$dir/bin/python"

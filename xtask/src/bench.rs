@@ -1,0 +1,152 @@
+//! `cargo xtask bench …`: throughput benchmarks with medians and same-run peers.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use locowm_nn::{Adam, Mlp, MlpConfig, Parallelism, Rng, RngExt, SeedableRng};
+use serde_json::{Value, json};
+
+use crate::Flags;
+
+pub(crate) fn run(args: &[String]) -> Result<()> {
+    let Some(which) = args.first() else { bail!("bench needs a target: nn or ppo") };
+    let mut flags = Flags::new(&args[1..]);
+    match which.as_str() {
+        "nn" => {
+            let as_json = flags.switch("--json");
+            let torch = flags.value("--torch")?;
+            flags.finish()?;
+            bench_nn(as_json, torch)
+        }
+        "ppo" => {
+            let as_json = flags.switch("--json");
+            let seeds: u64 = flags.parsed("--seeds")?.unwrap_or(3);
+            let steps: u64 = flags.parsed("--steps")?.unwrap_or(200_000);
+            flags.finish()?;
+            bench_ppo(as_json, seeds, steps)
+        }
+        other => bail!("unknown bench {other:?}: expected nn or ppo"),
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+/// Median samples/s of `f` over `repeats` timed calls after one warm-up.
+fn rate(samples: usize, repeats: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let v = (0..repeats)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            samples as f64 / t.elapsed().as_secs_f64()
+        })
+        .collect();
+    median(v)
+}
+
+fn random(n: usize, rng: &mut Rng) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+}
+
+fn bench_nn(as_json: bool, torch: Option<String>) -> Result<()> {
+    let nets = [("actor", vec![262, 512, 256, 128, 16]), ("critic", vec![488, 512, 256, 128, 1])];
+    let mut cases = Vec::new();
+    for threads in [1usize, 2] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+        let par = if threads == 1 { Parallelism::Seq } else { Parallelism::Rayon(threads) };
+        pool.install(|| {
+            let mut rng = Rng::seed_from_u64(0);
+            for (name, sizes) in &nets {
+                let mut m = Mlp::new(&MlpConfig::new(sizes), &mut rng);
+                let x = random(1024 * sizes[0], &mut rng);
+                let mut ws = m.workspace(6144);
+                let r = rate(1024, 15, || {
+                    m.forward(&x, 1024, &mut ws, par);
+                });
+                cases.push(json!({"name": format!("{name}_forward_b1024"), "threads": threads, "samples_per_s": r}));
+                let xb = random(6144 * sizes[0], &mut rng);
+                let g = random(6144 * sizes.last().unwrap(), &mut rng);
+                let mut grads = vec![0.0f32; m.params().len()];
+                let mut opt = Adam::new(m.params().len());
+                let r = rate(6144, 9, || {
+                    m.forward(&xb, 6144, &mut ws, par);
+                    m.backward(&xb, 6144, &mut ws, &g, &mut grads, None, par);
+                    opt.step(m.params_mut(), &grads, 1e-3);
+                });
+                cases.push(json!({"name": format!("{name}_train_b6144"), "threads": threads, "samples_per_s": r}));
+                if threads == 1 {
+                    let x1 = random(sizes[0], &mut rng);
+                    let mut ws1 = m.workspace(1);
+                    let r = rate(100, 15, || {
+                        for _ in 0..100 {
+                            std::hint::black_box(m.forward_one(&x1, &mut ws1));
+                        }
+                    });
+                    cases.push(json!({"name": format!("{name}_forward_b1"), "threads": 1, "samples_per_s": r, "latency_us": 1e6 / r}));
+                }
+            }
+        });
+    }
+    let mut out = json!({"bench": "nn", "cases": cases});
+    if let Some(python) = torch {
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/torch_mlp.py");
+        let o = std::process::Command::new(&python).arg(script).output().with_context(|| format!("running {python}"))?;
+        if !o.status.success() {
+            bail!("torch peer failed: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        let peer: Value = serde_json::from_slice(&o.stdout).context("torch peer output")?;
+        for c in out["cases"].as_array_mut().unwrap() {
+            let hit = peer["cases"].as_array().unwrap().iter().find(|p| p["name"] == c["name"] && p["threads"] == c["threads"]);
+            if let Some(p) = hit {
+                let t = p["samples_per_s"].as_f64().unwrap();
+                c["torch_samples_per_s"] = json!(t);
+                c["ratio_vs_torch"] = json!(c["samples_per_s"].as_f64().unwrap() / t);
+            }
+        }
+        out["torch_version"] = peer["torch"].clone();
+    }
+    if as_json {
+        println!("{out}");
+    } else {
+        println!("{:<22} {:>7} {:>14} {:>14} {:>7}", "case", "threads", "samples/s", "torch", "ratio");
+        for c in out["cases"].as_array().unwrap() {
+            println!(
+                "{:<22} {:>7} {:>14.0} {:>14} {:>7}",
+                c["name"].as_str().unwrap(),
+                c["threads"],
+                c["samples_per_s"].as_f64().unwrap(),
+                c.get("torch_samples_per_s").and_then(Value::as_f64).map_or("-".into(), |v| format!("{v:.0}")),
+                c.get("ratio_vs_torch").and_then(Value::as_f64).map_or("-".into(), |v| format!("{v:.2}")),
+            );
+        }
+    }
+    Ok(())
+}
+
+fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {
+    use locowm_ppo::pendulum::{PendulumRun, evaluate, runner};
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let mut runs = Vec::new();
+    for seed in 0..seeds {
+        let run = PendulumRun { env_steps: steps, ..Default::default() };
+        let (ret, wall, done) = pool.install(|| {
+            let t = Instant::now();
+            let mut r = runner(&run, seed);
+            while r.env_steps < run.env_steps {
+                r.iterate();
+            }
+            let wall = t.elapsed().as_secs_f64();
+            (evaluate(&mut r.ac, 50, 1_000_000 + seed), wall, r.env_steps)
+        });
+        if !as_json {
+            eprintln!("seed {seed}: {done} env steps, deterministic 50-episode return {ret:.1}, {wall:.1} s");
+        }
+        runs.push(json!({"seed": seed, "env_steps": done, "eval_return_mean": ret, "wall_s": wall}));
+    }
+    let out = json!({"bench": "ppo", "task": "pendulum", "threads": 1, "runs": runs});
+    println!("{out}");
+    Ok(())
+}
