@@ -9,7 +9,9 @@ use serde_json::{Value, json};
 use crate::Flags;
 
 pub(crate) fn run(args: &[String]) -> Result<()> {
-    let Some(which) = args.first() else { bail!("bench needs a target: nn or ppo") };
+    let Some(which) = args.first() else {
+        bail!("bench needs a target: nn or ppo")
+    };
     let mut flags = Flags::new(&args[1..]);
     match which.as_str() {
         "nn" => {
@@ -52,11 +54,18 @@ fn random(n: usize, rng: &mut Rng) -> Vec<f32> {
 }
 
 fn bench_nn(as_json: bool, torch: Option<String>) -> Result<()> {
-    let nets = [("actor", vec![262, 512, 256, 128, 16]), ("critic", vec![488, 512, 256, 128, 1])];
+    let nets = [
+        ("actor", vec![262, 512, 256, 128, 16]),
+        ("critic", vec![488, 512, 256, 128, 1]),
+    ];
     let mut cases = Vec::new();
     for threads in [1usize, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
-        let par = if threads == 1 { Parallelism::Seq } else { Parallelism::Rayon(threads) };
+        let par = if threads == 1 {
+            Parallelism::Seq
+        } else {
+            Parallelism::Rayon(threads)
+        };
         pool.install(|| {
             let mut rng = Rng::seed_from_u64(0);
             for (name, sizes) in &nets {
@@ -93,13 +102,20 @@ fn bench_nn(as_json: bool, torch: Option<String>) -> Result<()> {
     let mut out = json!({"bench": "nn", "cases": cases});
     if let Some(python) = torch {
         let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/torch_mlp.py");
-        let o = std::process::Command::new(&python).arg(script).output().with_context(|| format!("running {python}"))?;
+        let o = std::process::Command::new(&python)
+            .arg(script)
+            .output()
+            .with_context(|| format!("running {python}"))?;
         if !o.status.success() {
             bail!("torch peer failed: {}", String::from_utf8_lossy(&o.stderr));
         }
         let peer: Value = serde_json::from_slice(&o.stdout).context("torch peer output")?;
         for c in out["cases"].as_array_mut().unwrap() {
-            let hit = peer["cases"].as_array().unwrap().iter().find(|p| p["name"] == c["name"] && p["threads"] == c["threads"]);
+            let hit = peer["cases"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|p| p["name"] == c["name"] && p["threads"] == c["threads"]);
             if let Some(p) = hit {
                 let t = p["samples_per_s"].as_f64().unwrap();
                 c["torch_samples_per_s"] = json!(t);
@@ -111,15 +127,22 @@ fn bench_nn(as_json: bool, torch: Option<String>) -> Result<()> {
     if as_json {
         println!("{out}");
     } else {
-        println!("{:<22} {:>7} {:>14} {:>14} {:>7}", "case", "threads", "samples/s", "torch", "ratio");
+        println!(
+            "{:<22} {:>7} {:>14} {:>14} {:>7}",
+            "case", "threads", "samples/s", "torch", "ratio"
+        );
         for c in out["cases"].as_array().unwrap() {
             println!(
                 "{:<22} {:>7} {:>14.0} {:>14} {:>7}",
                 c["name"].as_str().unwrap(),
                 c["threads"],
                 c["samples_per_s"].as_f64().unwrap(),
-                c.get("torch_samples_per_s").and_then(Value::as_f64).map_or("-".into(), |v| format!("{v:.0}")),
-                c.get("ratio_vs_torch").and_then(Value::as_f64).map_or("-".into(), |v| format!("{v:.2}")),
+                c.get("torch_samples_per_s")
+                    .and_then(Value::as_f64)
+                    .map_or("-".into(), |v| format!("{v:.0}")),
+                c.get("ratio_vs_torch")
+                    .and_then(Value::as_f64)
+                    .map_or("-".into(), |v| format!("{v:.2}")),
             );
         }
     }
@@ -131,7 +154,10 @@ fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let mut runs = Vec::new();
     for seed in 0..seeds {
-        let run = PendulumRun { env_steps: steps, ..Default::default() };
+        let run = PendulumRun {
+            env_steps: steps,
+            ..Default::default()
+        };
         let (ret, wall, done) = pool.install(|| {
             let t = Instant::now();
             let mut r = runner(&run, seed);

@@ -82,7 +82,9 @@ impl Flags {
         }
     }
     pub(crate) fn value(&mut self, name: &str) -> Result<Option<String>> {
-        let Some(i) = self.args.iter().position(|a| a == name) else { return Ok(None) };
+        let Some(i) = self.args.iter().position(|a| a == name) else {
+            return Ok(None);
+        };
         if i + 1 >= self.args.len() {
             bail!("{name} needs a value");
         }

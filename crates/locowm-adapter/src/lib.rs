@@ -1,1 +1,158 @@
-//! placeholder
+//! locowm-adapter: Stage 2 of LocoWM, the residual adapter and the controller that
+//! composes it.
+//!
+//! It owns the [`Controller`] interface (one batched, deterministic `act` from the policy
+//! observation, which is all evaluation and deployment need) and [`ResidualController`],
+//! which composes a frozen base policy π_b, a [`SubstatePredictor`] f and an adapter π_r
+//! into `a = a_b + π_r(o, a_b, f(o, a_b))`.
+//!
+//! It depends on locowm-nn and locowm-wm; it knows nothing of the simulator. The PPO
+//! training of the adapter (through locowm-ppo) and the React / Recon / WM-QP variants are
+//! not here yet.
+#![warn(missing_docs)]
+
+use locowm_nn::{Mlp, MlpWorkspace, Parallelism};
+use locowm_wm::SubstatePredictor;
+
+/// Batched deterministic control: observations in, actions out.
+pub trait Controller {
+    /// Observation width.
+    fn obs_dim(&self) -> usize;
+    /// Action width.
+    fn action_dim(&self) -> usize;
+    /// Writes `batch × action_dim` actions for the rows of `obs`.
+    fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]);
+}
+
+/// A bare base policy (its actor's mean) is a controller.
+#[derive(Clone, Debug)]
+pub struct MlpController {
+    /// The actor network.
+    pub net: Mlp,
+    ws: MlpWorkspace,
+}
+
+impl MlpController {
+    /// Wraps an actor network.
+    pub fn new(net: Mlp) -> Self {
+        Self {
+            ws: net.workspace(1),
+            net,
+        }
+    }
+}
+
+impl Controller for MlpController {
+    fn obs_dim(&self) -> usize {
+        self.net.input_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.net.output_dim()
+    }
+    fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) {
+        if self.ws.capacity() < batch {
+            self.ws = self.net.workspace(batch);
+        }
+        actions.copy_from_slice(self.net.forward(obs, batch, &mut self.ws, Parallelism::from_pool()));
+    }
+}
+
+/// `a = a_b + π_r([o, a_b, ẑ])` with ẑ = f(o, a_b) flattened (H·9 values).
+#[derive(Debug)]
+pub struct ResidualController<W: SubstatePredictor> {
+    /// Frozen base policy.
+    pub base: MlpController,
+    /// Frozen world model (or a variant that feeds zeros or a reconstruction).
+    pub predictor: W,
+    /// Residual network; input `obs + action + H·9`, output `action`.
+    pub adapter: MlpController,
+    base_action: Vec<f32>,
+    forecast: Vec<f32>,
+    input: Vec<f32>,
+    residual: Vec<f32>,
+}
+
+impl<W: SubstatePredictor> ResidualController<W> {
+    /// Composes the three parts.
+    ///
+    /// # Panics
+    /// If their widths do not fit together.
+    pub fn new(base: Mlp, predictor: W, adapter: Mlp) -> Self {
+        let (od, ad) = (base.input_dim(), base.output_dim());
+        let fd = predictor.horizon() * locowm_wm::SUBSTATE_DIM;
+        assert_eq!(predictor.obs_dim(), od, "predictor obs width vs base policy");
+        assert_eq!(predictor.action_dim(), ad, "predictor action width vs base policy");
+        assert_eq!(adapter.input_dim(), od + ad + fd, "adapter input width");
+        assert_eq!(adapter.output_dim(), ad, "adapter output width");
+        Self {
+            base: MlpController::new(base),
+            predictor,
+            adapter: MlpController::new(adapter),
+            base_action: Vec::new(),
+            forecast: Vec::new(),
+            input: Vec::new(),
+            residual: Vec::new(),
+        }
+    }
+}
+
+impl<W: SubstatePredictor> Controller for ResidualController<W> {
+    fn obs_dim(&self) -> usize {
+        self.base.obs_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.base.action_dim()
+    }
+    fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) {
+        let (od, ad) = (self.obs_dim(), self.action_dim());
+        let fd = self.predictor.horizon() * locowm_wm::SUBSTATE_DIM;
+        self.base_action.resize(batch * ad, 0.0);
+        self.forecast.resize(batch * fd, 0.0);
+        self.residual.resize(batch * ad, 0.0);
+        self.input.resize(batch * (od + ad + fd), 0.0);
+        self.base.act(obs, batch, &mut self.base_action);
+        self.predictor
+            .predict(obs, &self.base_action, batch, &mut self.forecast);
+        let w = od + ad + fd;
+        for r in 0..batch {
+            let row = &mut self.input[r * w..(r + 1) * w];
+            row[..od].copy_from_slice(&obs[r * od..(r + 1) * od]);
+            row[od..od + ad].copy_from_slice(&self.base_action[r * ad..(r + 1) * ad]);
+            row[od + ad..].copy_from_slice(&self.forecast[r * fd..(r + 1) * fd]);
+        }
+        self.adapter.act(&self.input, batch, &mut self.residual);
+        for ((a, b), r) in actions.iter_mut().zip(&self.base_action).zip(&self.residual) {
+            *a = b + r;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use locowm_nn::{MlpConfig, Rng, SeedableRng};
+    use locowm_wm::WorldModel;
+
+    /// With a zero-initialised adapter output layer the composite equals the base policy.
+    #[test]
+    fn zero_initialised_adapter_leaves_the_base_action() {
+        let mut rng = Rng::seed_from_u64(1);
+        let base = Mlp::new(&MlpConfig::new(&[6, 8, 2]), &mut rng);
+        let wm = WorldModel::new(Mlp::new(&MlpConfig::new(&[8, 8, 18]), &mut rng), 6).unwrap();
+        let adapter = Mlp::new(
+            &MlpConfig {
+                sizes: vec![26, 8, 2],
+                zero_init_output: true,
+            },
+            &mut rng,
+        );
+        let mut c = ResidualController::new(base.clone(), wm, adapter);
+        let obs: Vec<f32> = (0..12).map(|i| i as f32 * 0.1).collect();
+        let mut a = vec![0.0; 4];
+        c.act(&obs, 2, &mut a);
+        let mut plain = MlpController::new(base);
+        let mut b = vec![0.0; 4];
+        plain.act(&obs, 2, &mut b);
+        assert_eq!(a, b);
+    }
+}

@@ -21,7 +21,14 @@ pub struct Adam {
 impl Adam {
     /// An optimiser for `n` parameters with β = (0.9, 0.999), ε = 1e-8.
     pub fn new(n: usize) -> Self {
-        Self { beta1: 0.9, beta2: 0.999, eps: 1e-8, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+        Self {
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
     }
 
     /// Steps taken so far.
@@ -63,8 +70,7 @@ impl Adam {
         Arch::new().dispatch(
             #[inline(always)]
             || {
-                for (((p, g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut())
-                {
+                for (((p, g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
                     *m = b1 * *m + (1.0 - b1) * g;
                     *v = b2 * *v + (1.0 - b2) * g * g;
                     let denom = v.sqrt() * inv_sqrt_bc2 + eps;

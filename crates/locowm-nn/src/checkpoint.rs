@@ -38,7 +38,10 @@ pub struct TensorFile {
 /// crash leaves either the old file or the new one, never half of one.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::io::Write;
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)?;
     let name = path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
@@ -57,7 +60,13 @@ impl TensorFile {
     /// If `data.len()` does not match `shape`.
     pub fn insert(&mut self, name: impl Into<String>, shape: &[usize], data: &[f32]) {
         assert_eq!(shape.iter().product::<usize>(), data.len(), "tensor shape vs data");
-        self.tensors.insert(name.into(), Tensor { shape: shape.to_vec(), data: data.to_vec() });
+        self.tensors.insert(
+            name.into(),
+            Tensor {
+                shape: shape.to_vec(),
+                data: data.to_vec(),
+            },
+        );
     }
 
     /// Serialises to safetensors bytes (little-endian f32).
@@ -66,15 +75,18 @@ impl TensorFile {
             .tensors
             .iter()
             .map(|(n, t)| {
-                (n.clone(), t.shape.clone(), t.data.iter().flat_map(|v| v.to_le_bytes()).collect())
+                (
+                    n.clone(),
+                    t.shape.clone(),
+                    t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                )
             })
             .collect();
         let views: Vec<(String, TensorView<'_>)> = bytes
             .iter()
             .map(|(n, s, b)| (n.clone(), TensorView::new(Dtype::F32, s.clone(), b).unwrap()))
             .collect();
-        let meta: HashMap<String, String> =
-            self.metadata.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        let meta: HashMap<String, String> = self.metadata.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
         safetensors::serialize(views, Some(meta)).expect("serialising valid f32 tensors")
     }
 
@@ -88,8 +100,8 @@ impl TensorFile {
     pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Self, NnError> {
         let st = SafeTensors::deserialize(bytes)
             .map_err(|e| NnError::ckpt(path, "file", format!("not a valid safetensors file: {e}")))?;
-        let (_, meta) = SafeTensors::read_metadata(bytes)
-            .map_err(|e| NnError::ckpt(path, "__metadata__", e.to_string()))?;
+        let (_, meta) =
+            SafeTensors::read_metadata(bytes).map_err(|e| NnError::ckpt(path, "__metadata__", e.to_string()))?;
         let metadata = meta.metadata().clone().unwrap_or_default().into_iter().collect();
         let mut tensors = BTreeMap::new();
         for (name, view) in st.tensors() {
@@ -100,17 +112,25 @@ impl TensorFile {
                     format!("dtype {:?}, expected F32", view.dtype()),
                 ));
             }
-            let data =
-                view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
-            tensors.insert(name, Tensor { shape: view.shape().to_vec(), data });
+            let data = view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect();
+            tensors.insert(
+                name,
+                Tensor {
+                    shape: view.shape().to_vec(),
+                    data,
+                },
+            );
         }
         Ok(Self { metadata, tensors })
     }
 
     /// Reads and parses a file.
     pub fn load(path: &Path) -> Result<Self, NnError> {
-        let bytes =
-            std::fs::read(path).map_err(|e| NnError::ckpt(path, "file", e.to_string()))?;
+        let bytes = std::fs::read(path).map_err(|e| NnError::ckpt(path, "file", e.to_string()))?;
         Self::from_bytes(path, &bytes)
     }
 
@@ -149,9 +169,15 @@ impl TensorFile {
 
 fn parse_sizes(path: &Path, s: &str) -> Result<Vec<usize>, NnError> {
     let v: Vec<usize> = serde_json::from_str(s).map_err(|e| {
-        NnError::ckpt(path, "architecture", format!("expected a JSON list of widths, got {s:?}: {e}"))
+        NnError::ckpt(
+            path,
+            "architecture",
+            format!("expected a JSON list of widths, got {s:?}: {e}"),
+        )
     })?;
-    MlpConfig::new(&v).validate("architecture").map_err(|e| NnError::ckpt(path, "architecture", e.to_string()))?;
+    MlpConfig::new(&v)
+        .validate("architecture")
+        .map_err(|e| NnError::ckpt(path, "architecture", e.to_string()))?;
     Ok(v)
 }
 
@@ -167,12 +193,7 @@ impl Mlp {
     }
 
     /// Takes a network with layer `sizes` from `file` under `prefix`.
-    pub fn read_tensors(
-        path: &Path,
-        file: &mut TensorFile,
-        prefix: &str,
-        sizes: &[usize],
-    ) -> Result<Self, NnError> {
+    pub fn read_tensors(path: &Path, file: &mut TensorFile, prefix: &str, sizes: &[usize]) -> Result<Self, NnError> {
         let mut params = Vec::new();
         for (l, w) in sizes.windows(2).enumerate() {
             let (i, o) = (w[0], w[1]);
@@ -194,7 +215,10 @@ impl Mlp {
 
     /// Saves the network alone as a `torch.nn.Sequential`-compatible safetensors file.
     pub fn save(&self, path: &Path) -> Result<(), NnError> {
-        let mut f = TensorFile { metadata: self.metadata(), ..Default::default() };
+        let mut f = TensorFile {
+            metadata: self.metadata(),
+            ..Default::default()
+        };
         self.write_tensors("", &mut f);
         f.save(path)
     }

@@ -27,6 +27,10 @@ pub enum NnError {
 
 impl NnError {
     pub(crate) fn ckpt(path: &std::path::Path, field: &str, reason: impl Into<String>) -> Self {
-        Self::Checkpoint { path: path.to_path_buf(), field: field.to_string(), reason: reason.into() }
+        Self::Checkpoint {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            reason: reason.into(),
+        }
     }
 }

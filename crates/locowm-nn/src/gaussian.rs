@@ -40,13 +40,23 @@ impl DiagGaussian {
     /// σ parameterised directly, initialised to `init_std`, clamped to `[1e-6, 5]`
     /// (LocoWM's stage-1 policy).
     pub fn with_std(dim: usize, init_std: f32) -> Self {
-        Self { kind: StdParam::Std, param: vec![init_std; dim], min: 1e-6, max: 5.0 }
+        Self {
+            kind: StdParam::Std,
+            param: vec![init_std; dim],
+            min: 1e-6,
+            max: 5.0,
+        }
     }
 
     /// ln σ parameterised, initialised to `ln(init_std)`, clamped to `[−10, 2]`
     /// (LocoWM's adapter).
     pub fn with_log_std(dim: usize, init_std: f32) -> Self {
-        Self { kind: StdParam::LogStd, param: vec![init_std.ln(); dim], min: -10.0, max: 2.0 }
+        Self {
+            kind: StdParam::LogStd,
+            param: vec![init_std.ln(); dim],
+            min: -10.0,
+            max: 2.0,
+        }
     }
 
     /// Action dimension.
@@ -114,14 +124,7 @@ impl DiagGaussian {
 
     /// Backward of `L = Σ_b coef_b · log p(action_b | mean_b)`: writes ∂L/∂mean into `dmean`
     /// (overwriting) and adds ∂L/∂param into `dparam`.
-    pub fn log_prob_backward(
-        &self,
-        mean: &[f32],
-        action: &[f32],
-        coef: &[f32],
-        dmean: &mut [f32],
-        dparam: &mut [f32],
-    ) {
+    pub fn log_prob_backward(&self, mean: &[f32], action: &[f32], coef: &[f32], dmean: &mut [f32], dparam: &mut [f32]) {
         let d = self.dim();
         assert_eq!(mean.len(), coef.len() * d);
         assert_eq!(dmean.len(), mean.len());
@@ -162,8 +165,7 @@ pub fn kl_diag(mu0: &[f32], std0: &[f32], mu1: &[f32], std1: &[f32]) -> f32 {
     let mut s = 0.0f32;
     for i in 0..mu0.len() {
         let d = mu0[i] - mu1[i];
-        s += (std1[i] / std0[i]).ln() + (std0[i] * std0[i] + d * d) / (2.0 * std1[i] * std1[i])
-            - 0.5;
+        s += (std1[i] / std0[i]).ln() + (std0[i] * std0[i] + d * d) / (2.0 * std1[i] * std1[i]) - 0.5;
     }
     s
 }

@@ -21,7 +21,10 @@ pub struct MlpConfig {
 impl MlpConfig {
     /// An MLP with PyTorch's default initialisation everywhere.
     pub fn new(sizes: &[usize]) -> Self {
-        Self { sizes: sizes.to_vec(), zero_init_output: false }
+        Self {
+            sizes: sizes.to_vec(),
+            zero_init_output: false,
+        }
     }
 
     /// Checks the sizes; `what` names the network in the error.
@@ -109,7 +112,11 @@ impl Mlp {
                 *p = rng.random_range(-bound..bound);
             }
         }
-        Self { sizes: config.sizes.clone(), params, offsets }
+        Self {
+            sizes: config.sizes.clone(),
+            params,
+            offsets,
+        }
     }
 
     /// Builds a network from a flat parameter vector in this type's layout.
@@ -123,7 +130,11 @@ impl Mlp {
                 reason: format!("{sizes:?} needs {len} parameters, got {}", params.len()),
             });
         }
-        Ok(Self { sizes: sizes.to_vec(), params, offsets })
+        Ok(Self {
+            sizes: sizes.to_vec(),
+            params,
+            offsets,
+        })
     }
 
     /// Layer widths `[input, hidden…, output]`.
@@ -181,15 +192,13 @@ impl Mlp {
     ///
     /// # Panics
     /// If `x.len() != batch × input`, or `batch` exceeds the workspace's capacity.
-    pub fn forward<'w>(
-        &self,
-        x: &[f32],
-        batch: usize,
-        ws: &'w mut MlpWorkspace,
-        par: Parallelism,
-    ) -> &'w [f32] {
+    pub fn forward<'w>(&self, x: &[f32], batch: usize, ws: &'w mut MlpWorkspace, par: Parallelism) -> &'w [f32] {
         assert_eq!(x.len(), batch * self.input_dim(), "forward: input shape");
-        assert!(batch <= ws.capacity, "forward: batch {batch} > workspace {}", ws.capacity);
+        assert!(
+            batch <= ws.capacity,
+            "forward: batch {batch} > workspace {}",
+            ws.capacity
+        );
         let last = self.num_layers() - 1;
         for l in 0..=last {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
@@ -222,6 +231,7 @@ impl Mlp {
     ///
     /// # Panics
     /// On any shape mismatch.
+    #[allow(clippy::too_many_arguments)]
     pub fn backward(
         &self,
         x: &[f32],
@@ -239,7 +249,13 @@ impl Mlp {
             assert_eq!(dx.len(), x.len(), "backward: dx shape");
         }
         let last = self.num_layers() - 1;
-        let MlpWorkspace { acts, grad_a, grad_b, ones, .. } = ws;
+        let MlpWorkspace {
+            acts,
+            grad_a,
+            grad_b,
+            ones,
+            ..
+        } = ws;
         let (mut cur, mut next) = (grad_a, grad_b);
         cur[..dout.len()].copy_from_slice(dout);
         for l in (0..=last).rev() {
@@ -277,7 +293,11 @@ impl Mlp {
                 break;
             }
             let w = &self.params[wo..bo];
-            let dst: &mut [f32] = if l == 0 { dx.as_deref_mut().unwrap() } else { &mut next[..batch * fan_in] };
+            let dst: &mut [f32] = if l == 0 {
+                dx.as_deref_mut().unwrap()
+            } else {
+                &mut next[..batch * fan_in]
+            };
             for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| {
                 let rows = d.len() / fan_in;
                 matmul(

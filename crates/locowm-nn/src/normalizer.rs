@@ -21,7 +21,13 @@ pub struct EmpiricalNormalizer {
 impl EmpiricalNormalizer {
     /// Mean 0, variance 1, count 0, eps 1e-2.
     pub fn new(dim: usize) -> Self {
-        Self { mean: vec![0.0; dim], var: vec![1.0; dim], count: 0, eps: 1e-2, until: None }
+        Self {
+            mean: vec![0.0; dim],
+            var: vec![1.0; dim],
+            count: 0,
+            eps: 1e-2,
+            until: None,
+        }
     }
 
     /// Merges the rows of the row-major `batch` (`n × dim`).

@@ -15,7 +15,11 @@ pub enum Parallelism {
 impl Parallelism {
     /// `Rayon(0)` when the current pool has more than one thread, else `Seq`.
     pub fn from_pool() -> Self {
-        if rayon::current_num_threads() > 1 { Self::Rayon(0) } else { Self::Seq }
+        if rayon::current_num_threads() > 1 {
+            Self::Rayon(0)
+        } else {
+            Self::Seq
+        }
     }
 
     pub(crate) fn threads(self) -> usize {

@@ -102,7 +102,10 @@ fn init_follows_pytorch_bounds_and_zero_output() {
     let (w0, b0) = m.layer(0);
     assert!(w0.iter().chain(b0).all(|v| v.abs() <= 0.1));
     assert!(w0.iter().any(|v| v.abs() > 0.09), "uses the full ±1/√fan_in range");
-    let cfg = MlpConfig { sizes: vec![10, 8, 3], zero_init_output: true };
+    let cfg = MlpConfig {
+        sizes: vec![10, 8, 3],
+        zero_init_output: true,
+    };
     let z = Mlp::new(&cfg, &mut Rng::seed_from_u64(1));
     let mut ws = z.workspace(1);
     assert!(z.forward_one(&inputs(10, 1), &mut ws).iter().all(|&v| v == 0.0));
@@ -123,7 +126,12 @@ fn save_load_round_trip_is_bit_exact() {
     m.save(&p).unwrap();
     let back = Mlp::load(&p).unwrap();
     assert_eq!(m.sizes(), back.sizes());
-    assert!(m.params().iter().zip(back.params()).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(
+        m.params()
+            .iter()
+            .zip(back.params())
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+    );
     let f = TensorFile::load(&p).unwrap();
     assert_eq!(f.tensors["0.weight"].shape, vec![512, 262]);
     assert_eq!(f.tensors["6.bias"].shape, vec![16]);
@@ -154,7 +162,13 @@ fn malformed_files_are_rejected_with_the_field() {
 
     let mut f = TensorFile::load(&good).unwrap();
     let t = f.tensors.remove("2.weight").unwrap();
-    f.tensors.insert("2.weight".into(), locowm_nn::Tensor { shape: vec![3, 2], data: t.data });
+    f.tensors.insert(
+        "2.weight".into(),
+        locowm_nn::Tensor {
+            shape: vec![3, 2],
+            data: t.data,
+        },
+    );
     let p = tmp("shape.safetensors");
     f.save(&p).unwrap();
     expect_err(&p, "2.weight");

@@ -91,8 +91,10 @@ impl Default for PpoConfig {
 impl PpoConfig {
     /// Parses TOML text; `origin` names the file in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, PpoError> {
-        let cfg: Self = toml::from_str(text)
-            .map_err(|e| PpoError::Config { origin: origin.to_string(), reason: e.to_string() })?;
+        let cfg: Self = toml::from_str(text).map_err(|e| PpoError::Config {
+            origin: origin.to_string(),
+            reason: e.to_string(),
+        })?;
         cfg.validate(origin)?;
         Ok(cfg)
     }
@@ -100,15 +102,20 @@ impl PpoConfig {
     /// Reads and parses a TOML file.
     pub fn from_toml_file(path: &Path) -> Result<Self, PpoError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| PpoError::Config { origin: origin.clone(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| PpoError::Config {
+            origin: origin.clone(),
+            reason: e.to_string(),
+        })?;
         Self::from_toml_str(&text, &origin)
     }
 
     /// Checks ranges; the error names the field.
     pub fn validate(&self, origin: &str) -> Result<(), PpoError> {
         let bad = |field: &str, why: &str| {
-            Err(PpoError::Config { origin: origin.to_string(), reason: format!("{field}: {why}") })
+            Err(PpoError::Config {
+                origin: origin.to_string(),
+                reason: format!("{field}: {why}"),
+            })
         };
         if self.steps_per_env == 0 {
             return bad("steps_per_env", "must be > 0");

@@ -68,17 +68,22 @@ impl MlpActorCritic {
         self.actor.write_tensors("actor.", f);
         self.critic.write_tensors("critic.", f);
         f.insert("std_param", &[self.gauss.dim()], &self.gauss.param);
-        f.metadata.insert("actor.architecture".into(), format!("{:?}", self.actor.sizes()));
-        f.metadata.insert("critic.architecture".into(), format!("{:?}", self.critic.sizes()));
-        f.metadata.insert("std_param.kind".into(), serde_json::to_string(&self.gauss.kind).unwrap());
+        f.metadata
+            .insert("actor.architecture".into(), format!("{:?}", self.actor.sizes()));
+        f.metadata
+            .insert("critic.architecture".into(), format!("{:?}", self.critic.sizes()));
+        f.metadata.insert(
+            "std_param.kind".into(),
+            serde_json::to_string(&self.gauss.kind).unwrap(),
+        );
     }
 
     /// Reads what [`MlpActorCritic::write_tensors`] wrote, into networks of this shape.
     pub fn read_tensors(&mut self, path: &Path, f: &mut TensorFile) -> Result<(), NnError> {
         let kind = serde_json::to_string(&self.gauss.kind).unwrap();
         locowm_nn::check_meta(path, f, "std_param.kind", &kind)?;
-        self.actor = Mlp::read_tensors(path, f, "actor.", &self.actor.sizes().to_vec())?;
-        self.critic = Mlp::read_tensors(path, f, "critic.", &self.critic.sizes().to_vec())?;
+        self.actor = Mlp::read_tensors(path, f, "actor.", self.actor.sizes())?;
+        self.critic = Mlp::read_tensors(path, f, "critic.", self.critic.sizes())?;
         self.gauss.param = f.take(path, "std_param", &[self.gauss.dim()])?;
         Ok(())
     }
@@ -93,12 +98,16 @@ impl Policy for MlpActorCritic {
     }
     fn act_deterministic(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) {
         self.ensure(batch);
-        let m = self.actor.forward(obs, batch, &mut self.ws_actor, Parallelism::from_pool());
+        let m = self
+            .actor
+            .forward(obs, batch, &mut self.ws_actor, Parallelism::from_pool());
         actions.copy_from_slice(m);
     }
     fn act_stochastic(&mut self, obs: &[f32], batch: usize, rng: &mut Rng, actions: &mut [f32]) {
         self.ensure(batch);
-        let m = self.actor.forward(obs, batch, &mut self.ws_actor, Parallelism::from_pool());
+        let m = self
+            .actor
+            .forward(obs, batch, &mut self.ws_actor, Parallelism::from_pool());
         self.gauss.sample(m, rng, actions);
     }
 }
@@ -137,8 +146,17 @@ impl ActorCritic for MlpActorCritic {
     fn backward(&mut self, dmean: &[f32], dvalue: &[f32], dstd_param: &[f32]) {
         let par = Parallelism::from_pool();
         let b = self.batch;
-        self.actor.backward(&self.obs, b, &mut self.ws_actor, dmean, &mut self.grad_actor, None, par);
-        self.critic.backward(&self.critic_obs, b, &mut self.ws_critic, dvalue, &mut self.grad_critic, None, par);
+        self.actor
+            .backward(&self.obs, b, &mut self.ws_actor, dmean, &mut self.grad_actor, None, par);
+        self.critic.backward(
+            &self.critic_obs,
+            b,
+            &mut self.ws_critic,
+            dvalue,
+            &mut self.grad_critic,
+            None,
+            par,
+        );
         self.grad_std.copy_from_slice(dstd_param);
     }
     fn param_groups(&mut self) -> Vec<(&mut [f32], &mut [f32])> {

@@ -64,7 +64,12 @@ impl Pendulum {
 impl VecEnv for Pendulum {
     type Info = ();
     fn spec(&self) -> EnvSpec {
-        EnvSpec { num_envs: self.theta.len(), obs_dim: 3, critic_obs_dim: 3, action_dim: 1 }
+        EnvSpec {
+            num_envs: self.theta.len(),
+            obs_dim: 3,
+            critic_obs_dim: 3,
+            action_dim: 1,
+        }
     }
     fn reset(&mut self, seed: u64) {
         self.rng = Rng::seed_from_u64(seed);
@@ -82,8 +87,8 @@ impl VecEnv for Pendulum {
             let th = self.theta[i];
             let thdot = self.theta_dot[i];
             let cost = angle_normalize(th).powi(2) + 0.1 * thdot * thdot + 0.001 * u * u;
-            let new_thdot = (thdot + (3.0 * G / (2.0 * L) * th.sin() + 3.0 / (M * L * L) * u) * DT)
-                .clamp(-MAX_SPEED, MAX_SPEED);
+            let new_thdot =
+                (thdot + (3.0 * G / (2.0 * L) * th.sin() + 3.0 / (M * L * L) * u) * DT).clamp(-MAX_SPEED, MAX_SPEED);
             self.theta[i] = th + new_thdot * DT;
             self.theta_dot[i] = new_thdot;
             self.t[i] += 1;

@@ -74,7 +74,12 @@ impl Ppo {
     /// Creates the optimiser state for `ac`'s parameter groups.
     pub fn new(cfg: PpoConfig, ac: &mut impl ActorCritic) -> Self {
         let optimizers = ac.param_groups().iter().map(|(p, _)| Adam::new(p.len())).collect();
-        Self { learning_rate: cfg.learning_rate, cfg, optimizers, scratch: Scratch::default() }
+        Self {
+            learning_rate: cfg.learning_rate,
+            cfg,
+            optimizers,
+            scratch: Scratch::default(),
+        }
     }
 
     /// One PPO update on a filled rollout whose advantages and returns are computed.
@@ -89,7 +94,12 @@ impl Ppo {
 
         // 2. One permutation per update, reused by every epoch (rsl_rl).
         let mb = st.batch() / cfg.minibatches;
-        assert!(mb > 0, "rollout of {} samples is smaller than {} minibatches", st.batch(), cfg.minibatches);
+        assert!(
+            mb > 0,
+            "rollout of {} samples is smaller than {} minibatches",
+            st.batch(),
+            cfg.minibatches
+        );
         let s = &mut self.scratch;
         s.perm.clear();
         s.perm.extend(0..mb * cfg.minibatches);
@@ -99,10 +109,25 @@ impl Ppo {
         }
         resize(&mut s.obs, mb * od);
         resize(&mut s.critic_obs, mb * cd);
-        for v in [&mut s.actions, &mut s.old_mean, &mut s.old_std, &mut s.mean, &mut s.dmean] {
+        for v in [
+            &mut s.actions,
+            &mut s.old_mean,
+            &mut s.old_std,
+            &mut s.mean,
+            &mut s.dmean,
+        ] {
             resize(v, mb * ad);
         }
-        for v in [&mut s.old_logp, &mut s.old_value, &mut s.adv, &mut s.ret, &mut s.value, &mut s.logp, &mut s.coef, &mut s.dvalue] {
+        for v in [
+            &mut s.old_logp,
+            &mut s.old_value,
+            &mut s.adv,
+            &mut s.ret,
+            &mut s.value,
+            &mut s.logp,
+            &mut s.coef,
+            &mut s.dvalue,
+        ] {
             resize(v, mb);
         }
         resize(&mut s.dstd, ad);
@@ -204,7 +229,8 @@ impl Ppo {
 
     /// Adds the optimiser state (moments, step counts, learning rate) to a checkpoint.
     pub fn write_state(&self, f: &mut TensorFile) {
-        f.metadata.insert("ppo.learning_rate".into(), format!("{:?}", self.learning_rate));
+        f.metadata
+            .insert("ppo.learning_rate".into(), format!("{:?}", self.learning_rate));
         for (k, opt) in self.optimizers.iter().enumerate() {
             let (m, v, t) = opt.state();
             f.insert(format!("optim.{k}.m"), &[m.len()], m);
@@ -251,7 +277,11 @@ pub fn surrogate_term(adv: f32, logp: f32, old_logp: f32, cfg: &PpoConfig) -> (f
     let (unclipped, clipped) = (-adv * ratio, -adv * ratio_c);
     // Where the clipped term is the larger one the ratio is clipped and the gradient is
     // zero; elsewhere both branches have gradient −A·r (and zero past the log clamp).
-    let d = if unclipped >= clipped && raw.abs() < cfg.log_ratio_clamp { -adv * ratio } else { 0.0 };
+    let d = if unclipped >= clipped && raw.abs() < cfg.log_ratio_clamp {
+        -adv * ratio
+    } else {
+        0.0
+    };
     (unclipped.max(clipped), d, ratio_c != ratio)
 }
 
@@ -281,7 +311,11 @@ pub fn value_term(v_raw: f32, v_old: f32, ret: f32, cfg: &PpoConfig) -> (f32, f3
 }
 
 fn ckpt(path: &Path, field: &str, got: &str) -> NnError {
-    NnError::Checkpoint { path: path.to_path_buf(), field: field.into(), reason: format!("cannot parse {got:?}") }
+    NnError::Checkpoint {
+        path: path.to_path_buf(),
+        field: field.into(),
+        reason: format!("cannot parse {got:?}"),
+    }
 }
 
 fn resize(v: &mut Vec<f32>, n: usize) {

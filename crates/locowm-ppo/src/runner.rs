@@ -81,7 +81,13 @@ impl<E: VecEnv, A: ActorCritic> OnPolicyRunner<E, A> {
         assert_eq!(spec.critic_obs_dim, ac.critic_obs_dim(), "env critic_obs_dim vs critic");
         assert_eq!(spec.action_dim, ac.action_dim(), "env action_dim vs actor");
         env.reset(seed);
-        let storage = RolloutStorage::new(cfg.steps_per_env, spec.num_envs, spec.obs_dim, spec.critic_obs_dim, spec.action_dim);
+        let storage = RolloutStorage::new(
+            cfg.steps_per_env,
+            spec.num_envs,
+            spec.obs_dim,
+            spec.critic_obs_dim,
+            spec.action_dim,
+        );
         let ppo = Ppo::new(cfg, &mut ac);
         let n = spec.num_envs;
         Self {
@@ -197,14 +203,23 @@ impl<E: VecEnv, A: ActorCritic> OnPolicyRunner<E, A> {
         self.iteration += 1;
         let samples = (self.storage.steps * n) as u64;
         self.env_steps += samples;
-        let mean = |q: &VecDeque<f32>| if q.is_empty() { f32::NAN } else { q.iter().sum::<f32>() / q.len() as f32 };
+        let mean = |q: &VecDeque<f32>| {
+            if q.is_empty() {
+                f32::NAN
+            } else {
+                q.iter().sum::<f32>() / q.len() as f32
+            }
+        };
         IterationLog {
             iteration: self.iteration - 1,
             env_steps: self.env_steps,
             mean_return: mean(&self.recent_returns),
             mean_length: mean(&self.recent_lengths),
             episodes,
-            terms: term_acc.into_iter().map(|(k, v)| (k, (v / episodes.max(1) as f64) as f32)).collect(),
+            terms: term_acc
+                .into_iter()
+                .map(|(k, v)| (k, (v / episodes.max(1) as f64) as f32))
+                .collect(),
             update,
             collect_s,
             learn_s,
@@ -251,17 +266,23 @@ impl<E: VecEnv + EnvSnapshot, A: ActorCritic + Checkpoint> OnPolicyRunner<E, A> 
     pub fn save(&self, path: &Path) -> Result<(), NnError> {
         let mut f = TensorFile::default();
         f.metadata.insert("format".into(), "locowm-ppo-checkpoint".into());
-        f.metadata.insert("format_version".into(), locowm_nn::FORMAT_VERSION.into());
+        f.metadata
+            .insert("format_version".into(), locowm_nn::FORMAT_VERSION.into());
         f.metadata.insert("iteration".into(), self.iteration.to_string());
         f.metadata.insert("env_steps".into(), self.env_steps.to_string());
         f.metadata.insert("seed".into(), self.seed.to_string());
-        f.metadata.insert("ppo_config".into(), serde_json::to_string(&self.ppo.cfg).unwrap());
+        f.metadata
+            .insert("ppo_config".into(), serde_json::to_string(&self.ppo.cfg).unwrap());
         self.ac.write_checkpoint(&mut f);
         self.ppo.write_state(&mut f);
         f.insert("runner.ep_return", &[self.ep_return.len()], &self.ep_return);
         let lens: Vec<f32> = self.ep_length.iter().map(|&l| l as f32).collect();
         f.insert("runner.ep_length", &[lens.len()], &lens);
-        let io = |e: std::io::Error| NnError::Checkpoint { path: path.to_path_buf(), field: "file".into(), reason: e.to_string() };
+        let io = |e: std::io::Error| NnError::Checkpoint {
+            path: path.to_path_buf(),
+            field: "file".into(),
+            reason: e.to_string(),
+        };
         atomic_write(&path.with_extension("env"), &self.env.snapshot()).map_err(io)?;
         let recent = serde_json::json!({"returns": self.recent_returns, "lengths": self.recent_lengths});
         atomic_write(&ep_file(path), recent.to_string().as_bytes()).map_err(io)?;
@@ -275,7 +296,11 @@ impl<E: VecEnv + EnvSnapshot, A: ActorCritic + Checkpoint> OnPolicyRunner<E, A> 
         locowm_nn::check_meta(path, &f, "format", "locowm-ppo-checkpoint")?;
         let parse = |f: &TensorFile, key: &str| -> Result<u64, NnError> {
             let s = f.meta(path, key)?;
-            s.parse().map_err(|_| NnError::Checkpoint { path: path.to_path_buf(), field: key.into(), reason: format!("not an integer: {s:?}") })
+            s.parse().map_err(|_| NnError::Checkpoint {
+                path: path.to_path_buf(),
+                field: key.into(),
+                reason: format!("not an integer: {s:?}"),
+            })
         };
         let want_cfg = serde_json::to_string(&self.ppo.cfg).unwrap();
         locowm_nn::check_meta(path, &f, "ppo_config", &want_cfg)?;
@@ -286,19 +311,49 @@ impl<E: VecEnv + EnvSnapshot, A: ActorCritic + Checkpoint> OnPolicyRunner<E, A> 
         self.ppo.read_state(path, &mut f)?;
         let n = self.ep_return.len();
         self.ep_return = f.take(path, "runner.ep_return", &[n])?;
-        self.ep_length = f.take(path, "runner.ep_length", &[n])?.iter().map(|&l| l as u32).collect();
+        self.ep_length = f
+            .take(path, "runner.ep_length", &[n])?
+            .iter()
+            .map(|&l| l as u32)
+            .collect();
         f.expect_empty(path)?;
         let env_path = path.with_extension("env");
-        let bytes = std::fs::read(&env_path).map_err(|e| NnError::Checkpoint { path: env_path.clone(), field: "file".into(), reason: e.to_string() })?;
-        self.env.restore(&bytes).map_err(|e| NnError::Checkpoint { path: env_path, field: "environment".into(), reason: e })?;
+        let bytes = std::fs::read(&env_path).map_err(|e| NnError::Checkpoint {
+            path: env_path.clone(),
+            field: "file".into(),
+            reason: e.to_string(),
+        })?;
+        self.env.restore(&bytes).map_err(|e| NnError::Checkpoint {
+            path: env_path,
+            field: "environment".into(),
+            reason: e,
+        })?;
         let ep = ep_file(path);
-        let text = std::fs::read_to_string(&ep).map_err(|e| NnError::Checkpoint { path: ep.clone(), field: "file".into(), reason: e.to_string() })?;
-        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| NnError::Checkpoint { path: ep.clone(), field: "file".into(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(&ep).map_err(|e| NnError::Checkpoint {
+            path: ep.clone(),
+            field: "file".into(),
+            reason: e.to_string(),
+        })?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| NnError::Checkpoint {
+            path: ep.clone(),
+            field: "file".into(),
+            reason: e.to_string(),
+        })?;
         let list = |k: &str| -> Result<VecDeque<f32>, NnError> {
             v[k].as_array()
-                .ok_or_else(|| NnError::Checkpoint { path: ep.clone(), field: k.into(), reason: "expected a list".into() })?
+                .ok_or_else(|| NnError::Checkpoint {
+                    path: ep.clone(),
+                    field: k.into(),
+                    reason: "expected a list".into(),
+                })?
                 .iter()
-                .map(|x| x.as_f64().map(|x| x as f32).ok_or_else(|| NnError::Checkpoint { path: ep.clone(), field: k.into(), reason: "expected numbers".into() }))
+                .map(|x| {
+                    x.as_f64().map(|x| x as f32).ok_or_else(|| NnError::Checkpoint {
+                        path: ep.clone(),
+                        field: k.into(),
+                        reason: "expected numbers".into(),
+                    })
+                })
                 .collect()
         };
         self.recent_returns = list("returns")?;

@@ -16,7 +16,10 @@ fn gae_three_steps_by_hand() {
     // δ2 = 3 + 0.5·4 − 1.5 = 3.5;  A2 = 3.5
     // δ1 = 2 + 0.5·1.5 − 1 = 1.75; A1 = 1.75 + 0.25·3.5 = 2.625
     // δ0 = 1 + 0.5·1 − 0.5 = 1.0;  A0 = 1 + 0.25·2.625 = 1.65625
-    assert!(close(adv[2], 3.5) && close(adv[1], 2.625) && close(adv[0], 1.65625), "{adv:?}");
+    assert!(
+        close(adv[2], 3.5) && close(adv[1], 2.625) && close(adv[0], 1.65625),
+        "{adv:?}"
+    );
     assert!(close(ret[0], 1.65625 + 0.5) && close(ret[2], 5.0));
 }
 
@@ -33,7 +36,13 @@ fn terminal_step_cuts_the_bootstrap() {
 #[test]
 fn timeout_adds_gamma_times_value() {
     let mut r = [1.0f32, 1.0, 1.0];
-    bootstrap_truncations(&mut r, &[true, false, true], &[false, false, true], &[2.0, 2.0, 2.0], 0.9);
+    bootstrap_truncations(
+        &mut r,
+        &[true, false, true],
+        &[false, false, true],
+        &[2.0, 2.0, 2.0],
+        0.9,
+    );
     // truncated only → +0.9·2; not done → unchanged; terminated wins over truncated
     assert!(close(r[0], 2.8) && close(r[1], 1.0) && close(r[2], 1.0), "{r:?}");
 }
@@ -62,7 +71,10 @@ fn ratio_clipping() {
 
 #[test]
 fn value_clipping_and_clamp() {
-    let mut cfg = PpoConfig { value_clamp: None, ..Default::default() };
+    let mut cfg = PpoConfig {
+        value_clamp: None,
+        ..Default::default()
+    };
     // v moved 1.0 from v_old = 0 towards... past R = 0.5: clipped v_c = 0.2;
     // (v−R)² = 0.25, (v_c−R)² = 0.09 → unclipped is max, gradient 2(v−R) = 1
     let (l, d) = value_term(1.0, 0.0, 0.5, &cfg);
@@ -89,18 +101,28 @@ fn learning_rate_rules() {
     assert!(close(adapt_learning_rate(1e-3, 0.03, &cfg), 1e-3 / 1.5));
     assert!(close(adapt_learning_rate(1e-3, 0.001, &cfg), 1.5e-3));
     assert_eq!(adapt_learning_rate(1e-3, 0.01, &cfg), 1e-3);
-    assert_eq!(adapt_learning_rate(1e-3, 0.0, &cfg), 1e-3, "KL of exactly 0 leaves lr alone");
+    assert_eq!(
+        adapt_learning_rate(1e-3, 0.0, &cfg),
+        1e-3,
+        "KL of exactly 0 leaves lr alone"
+    );
     assert_eq!(adapt_learning_rate(1e-5, 1.0, &cfg), 1e-5, "floor");
     assert_eq!(adapt_learning_rate(1e-2, 1e-4, &cfg), 1e-2, "cap");
 }
 
 #[test]
 fn config_rejects_unknown_keys_and_bad_values() {
-    let e = PpoConfig::from_toml_str("gama = 0.9", "cfg.toml").unwrap_err().to_string();
+    let e = PpoConfig::from_toml_str("gama = 0.9", "cfg.toml")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("cfg.toml") && e.contains("gama"), "{e}");
-    let e = PpoConfig::from_toml_str("minibatches = 0", "cfg.toml").unwrap_err().to_string();
+    let e = PpoConfig::from_toml_str("minibatches = 0", "cfg.toml")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("minibatches"), "{e}");
-    let e = PpoConfig::from_toml_str("gamma = \"high\"", "cfg.toml").unwrap_err().to_string();
+    let e = PpoConfig::from_toml_str("gamma = \"high\"", "cfg.toml")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("gamma"), "{e}");
     let c = PpoConfig::from_toml_str("gamma = 0.9\nvalue_clamp = [-1.0, 1.0]", "x").unwrap();
     assert_eq!(c.gamma, 0.9);
@@ -153,12 +175,11 @@ fn resume_equals_uninterrupted_run() {
     assert!(e.contains("ppo_config"), "{e}");
 }
 
-/// A short Pendulum run (CI budget): 40k steps must clearly improve on the random policy
+/// A short Pendulum run (CI budget): 60k steps must clearly improve on the random policy
 /// (about −1200) under the deterministic evaluation.
 #[test]
 fn pendulum_short_run_learns() {
-    let mut run = PendulumRun::default();
-    run.env_steps = 60_000;
+    let run = PendulumRun { env_steps: 60_000, ..Default::default() };
     let mut r = runner(&run, 1);
     let mut before = r.ac.clone();
     let start = evaluate(&mut before, 20, 777);

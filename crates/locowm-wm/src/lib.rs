@@ -1,1 +1,142 @@
-//! placeholder
+//! locowm-wm: the action-conditioned world model of LocoWM.
+//!
+//! It owns the [`SubstatePredictor`] interface — (observation o_t, base action a_b) → the
+//! forecast ẑ_{t+1..t+H}, H × 9 values (body angular velocity × 0.25, world-frame base
+//! acceleration × 0.25, projected gravity) — the MLP [`WorldModel`] that implements it, and
+//! the masked-target rule for training it from rollouts ([`forecast_masks`]).
+//!
+//! It depends on locowm-nn only: never on the simulator, so another crate can load the
+//! weights and predict with this crate as its only locowm dependency. Training inside
+//! Stage 1 and the appendix-A conversions are not here yet (issue 6).
+#![warn(missing_docs)]
+
+use std::path::Path;
+
+use locowm_nn::{Mlp, MlpWorkspace, NnError};
+
+/// Values per forecast step: angular velocity (3), acceleration (3), projected gravity (3).
+pub const SUBSTATE_DIM: usize = 9;
+
+/// Predicts the next `H` substates from an observation and the base action.
+pub trait SubstatePredictor {
+    /// Forecast horizon H.
+    fn horizon(&self) -> usize;
+    /// Observation width.
+    fn obs_dim(&self) -> usize;
+    /// Action width.
+    fn action_dim(&self) -> usize;
+    /// Writes `batch × H × 9` forecasts (row-major, step-major within a row) for the rows
+    /// of `obs` (`batch × obs_dim`) and `base_action` (`batch × action_dim`).
+    fn predict(&mut self, obs: &[f32], base_action: &[f32], batch: usize, out: &mut [f32]);
+}
+
+/// The MLP world model `(obs ‖ action) → H·9`.
+#[derive(Clone, Debug)]
+pub struct WorldModel {
+    /// The network; input `obs_dim + action_dim`, output `H·9`.
+    pub net: Mlp,
+    obs_dim: usize,
+    horizon: usize,
+    input: Vec<f32>,
+    ws: MlpWorkspace,
+}
+
+impl WorldModel {
+    /// Wraps a network whose input is `obs_dim + action_dim` wide and whose output is a
+    /// multiple of 9.
+    pub fn new(net: Mlp, obs_dim: usize) -> Result<Self, NnError> {
+        let out = net.output_dim();
+        if !out.is_multiple_of(SUBSTATE_DIM) || net.input_dim() <= obs_dim {
+            return Err(NnError::Config {
+                what: "world model".into(),
+                reason: format!(
+                    "network {:?} cannot map obs_dim {obs_dim} + actions to H × {SUBSTATE_DIM}",
+                    net.sizes()
+                ),
+            });
+        }
+        Ok(Self {
+            ws: net.workspace(1),
+            horizon: out / SUBSTATE_DIM,
+            obs_dim,
+            input: Vec::new(),
+            net,
+        })
+    }
+
+    /// Loads a world model saved as a bare [`Mlp`] file.
+    pub fn load(path: &Path, obs_dim: usize) -> Result<Self, NnError> {
+        Self::new(Mlp::load(path)?, obs_dim)
+    }
+}
+
+impl SubstatePredictor for WorldModel {
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.net.input_dim() - self.obs_dim
+    }
+    fn predict(&mut self, obs: &[f32], base_action: &[f32], batch: usize, out: &mut [f32]) {
+        let (od, ad) = (self.obs_dim, self.action_dim());
+        assert_eq!(obs.len(), batch * od, "predict: obs shape");
+        assert_eq!(base_action.len(), batch * ad, "predict: action shape");
+        self.input.resize(batch * (od + ad), 0.0);
+        for r in 0..batch {
+            let row = &mut self.input[r * (od + ad)..(r + 1) * (od + ad)];
+            row[..od].copy_from_slice(&obs[r * od..(r + 1) * od]);
+            row[od..].copy_from_slice(&base_action[r * ad..(r + 1) * ad]);
+        }
+        if self.ws.capacity() < batch {
+            self.ws = self.net.workspace(batch);
+        }
+        let par = locowm_nn::Parallelism::from_pool();
+        out.copy_from_slice(self.net.forward(&self.input, batch, &mut self.ws, par));
+    }
+}
+
+/// Validity masks for H-step targets over a `steps`-long rollout of one environment:
+/// `mask[t·H + k]` is true iff none of `done[t..=t+k]` is set and `t + k < steps`, so a
+/// target never crosses an episode end nor the rollout boundary.
+pub fn forecast_masks(done: &[bool], horizon: usize) -> Vec<bool> {
+    let steps = done.len();
+    let mut mask = vec![false; steps * horizon];
+    for t in 0..steps {
+        for k in 0..horizon {
+            if t + k >= steps || done[t + k] {
+                break;
+            }
+            mask[t * horizon + k] = true;
+        }
+    }
+    mask
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference's unit case: dones [0,1,0,0], H = 3.
+    #[test]
+    fn masks_match_the_reference_case() {
+        let m = forecast_masks(&[false, true, false, false], 3);
+        let rows: Vec<&[bool]> = m.chunks(3).collect();
+        assert_eq!(rows[0], [true, false, false]);
+        assert_eq!(rows[1], [false, false, false]);
+        assert_eq!(rows[2], [true, true, false]);
+        assert_eq!(rows[3], [true, false, false]);
+    }
+
+    #[test]
+    fn rejects_a_network_of_the_wrong_shape() {
+        use locowm_nn::{MlpConfig, Rng, SeedableRng};
+        let net = Mlp::new(&MlpConfig::new(&[10, 8, 10]), &mut Rng::seed_from_u64(0));
+        assert!(WorldModel::new(net, 6).is_err());
+        let net = Mlp::new(&MlpConfig::new(&[10, 8, 18]), &mut Rng::seed_from_u64(0));
+        let wm = WorldModel::new(net, 6).unwrap();
+        assert_eq!((wm.horizon(), wm.action_dim()), (2, 4));
+    }
+}
