@@ -179,7 +179,10 @@ fn resume_equals_uninterrupted_run() {
 /// (about −1200) under the deterministic evaluation.
 #[test]
 fn pendulum_short_run_learns() {
-    let run = PendulumRun { env_steps: 60_000, ..Default::default() };
+    let run = PendulumRun {
+        env_steps: 60_000,
+        ..Default::default()
+    };
     let mut r = runner(&run, 1);
     let mut before = r.ac.clone();
     let start = evaluate(&mut before, 20, 777);
