@@ -1,0 +1,329 @@
+//! One robot in one rapier world: the multibody, its motors, the ground, and stepping.
+
+use std::path::Path;
+
+use rapier3d::prelude::*;
+use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
+
+use crate::urdf::{load_urdf, merge_fixed_links, total_mass};
+use crate::{JOINTS, SimError};
+
+/// Joint-space PD gains, limits and the default pose (locowm-reference-facts §1.3–1.5).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Actuation {
+    /// Leg stiffness, N·m/rad.
+    pub leg_kp: f32,
+    /// Leg damping, N·m·s/rad.
+    pub leg_kd: f32,
+    /// Wheel velocity damping, N·m·s/rad (implicit).
+    pub wheel_kd: f32,
+    /// Effort limit of every joint, N·m.
+    pub effort_limit: f32,
+    /// Default pose q0 in [`JOINTS`] order.
+    pub q0: [f32; 16],
+}
+
+impl Default for Actuation {
+    fn default() -> Self {
+        let mut q0 = [0.0f32; 16];
+        for leg in 0..4 {
+            q0[3 * leg + 1] = 0.8;
+            q0[3 * leg + 2] = -1.5;
+        }
+        Self {
+            leg_kp: 50.0,
+            leg_kd: 1.0,
+            wheel_kd: 0.5,
+            effort_limit: 23.5,
+            q0,
+        }
+    }
+}
+
+/// Physics settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhysicsConfig {
+    /// Physics step, s.
+    pub dt: f32,
+    /// rapier substeps per physics step (`num_solver_iterations`).
+    pub solver_iterations: usize,
+    /// Gravity along −Z, m/s².
+    pub gravity: f32,
+    /// Ground friction coefficient (combined with the robot's by multiplication).
+    pub ground_friction: f32,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        Self {
+            dt: 0.005,
+            solver_iterations: 1,
+            gravity: 9.81,
+            ground_friction: 1.0,
+        }
+    }
+}
+
+/// A Go2-W in a rapier world on flat ground.
+pub struct World {
+    pipeline: PhysicsPipeline,
+    /// Integration parameters (dt, substeps).
+    pub params: IntegrationParameters,
+    gravity: Vector,
+    islands: IslandManager,
+    broad_phase: DefaultBroadPhase,
+    narrow_phase: NarrowPhase,
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    soft_bodies: SoftBodySet,
+    ccd: CCDSolver,
+    root: RigidBodyHandle,
+    mb: MultibodyIndex,
+    /// Link id of each actuated joint's child, in [`JOINTS`] order.
+    link_ids: [usize; 16],
+    /// Offset of each actuated joint in the generalised coordinates.
+    dof: [usize; 16],
+    wheel_colliders: [ColliderHandle; 4],
+    /// Actuation settings.
+    pub act: Actuation,
+    mass: f32,
+}
+
+impl std::fmt::Debug for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("World")
+            .field("mass", &self.mass)
+            .finish_non_exhaustive()
+    }
+}
+
+impl World {
+    /// Loads the URDF, merges fixed links, builds the multibody with a free base standing
+    /// at the default pose with its base at `base_z`, and a flat ground at z = 0.
+    pub fn new(urdf: &Path, physics: &PhysicsConfig, act: Actuation, base_z: f32) -> Result<Self, SimError> {
+        let robot = merge_fixed_links(&load_urdf(urdf, &JOINTS)?);
+        let mass = total_mass(&robot) as f32;
+        let opts = UrdfLoaderOptions {
+            rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
+            collider_blueprint: ColliderBuilder::default().density(0.0).friction(1.0),
+            shift: Pose::from_translation(Vector::new(0.0, 0.0, base_z)),
+            ..Default::default()
+        };
+        let mut urdf_robot = UrdfRobot::from_robot(&robot, opts, Path::new("."));
+        let link_names: Vec<String> = urdf_robot
+            .links
+            .iter()
+            .map(|l| robot.links[l.urdf_link_index].name.clone())
+            .collect();
+        let joint_names: Vec<String> = urdf_robot
+            .joints
+            .iter()
+            .map(|j| robot.joints[j.urdf_joint_index].name.clone())
+            .collect();
+        // Wheels spin freely: drop their ±999999 rad "limits" (one constraint row each).
+        for (j, name) in urdf_robot.joints.iter_mut().zip(&joint_names) {
+            if name.ends_with("_foot_joint") {
+                j.joint.limit_axes.remove(JointAxesMask::ANG_X);
+            }
+        }
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut multibody_joints = MultibodyJointSet::new();
+        let handles = urdf_robot.insert_using_multibody_joints(
+            &mut bodies,
+            &mut colliders,
+            &mut multibody_joints,
+            UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
+        );
+        let body_of = |name: &str| -> Option<RigidBodyHandle> {
+            link_names.iter().position(|n| n == name).map(|i| handles.links[i].body)
+        };
+        let root = body_of("base").ok_or_else(|| SimError::Urdf {
+            path: urdf.to_path_buf(),
+            field: "link base".into(),
+            reason: "missing".into(),
+        })?;
+        let mb = multibody_joints
+            .rigid_body_link(root)
+            .expect("root is in a multibody")
+            .multibody;
+        let mut link_ids = [0usize; 16];
+        let mut dof = [0usize; 16];
+        for (k, name) in JOINTS.iter().enumerate() {
+            let ji = joint_names
+                .iter()
+                .position(|n| n == name)
+                .expect("validated by load_urdf");
+            let h = handles.joints[ji].joint.expect("tree joints are inserted");
+            let (m, id) = multibody_joints.get(h).unwrap();
+            link_ids[k] = id;
+            dof[k] = m.link(id).unwrap().assembly_id();
+        }
+        let mut wheel_colliders = [ColliderHandle::invalid(); 4];
+        for (k, name) in JOINTS[12..].iter().enumerate() {
+            let link = name.trim_end_matches("_joint");
+            let li = link_names.iter().position(|n| n == link).expect("wheel link");
+            wheel_colliders[k] = handles.links[li].colliders[0].handle;
+        }
+        // Ground: a large fixed box whose top face is z = 0.
+        let ground = ColliderBuilder::cuboid(50.0, 50.0, 0.5)
+            .translation(Vector::new(0.0, 0.0, -0.5))
+            .friction(physics.ground_friction)
+            .build();
+        colliders.insert(ground);
+
+        let mut params = IntegrationParameters {
+            dt: physics.dt,
+            ..Default::default()
+        };
+        params.num_solver_iterations = physics.solver_iterations;
+        params.max_ccd_substeps = 0;
+        let mut w = Self {
+            pipeline: PhysicsPipeline::new(),
+            params,
+            gravity: Vector::new(0.0, 0.0, -physics.gravity),
+            islands: IslandManager::new(),
+            broad_phase: DefaultBroadPhase::new(),
+            narrow_phase: NarrowPhase::new(),
+            bodies,
+            colliders,
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints,
+            soft_bodies: SoftBodySet::new(),
+            ccd: CCDSolver::new(),
+            root,
+            mb,
+            link_ids,
+            dof,
+            wheel_colliders,
+            act,
+            mass,
+        };
+        w.configure_motors();
+        let q0 = w.act.q0;
+        w.set_joint_state(&q0, &[0.0; 16]);
+        Ok(w)
+    }
+
+    /// Total mass of the robot (kg), as loaded.
+    pub fn mass(&self) -> f32 {
+        self.mass
+    }
+
+    fn multibody(&self) -> &Multibody {
+        self.multibody_joints.get_multibody(self.mb).unwrap()
+    }
+
+    fn multibody_mut(&mut self) -> &mut Multibody {
+        self.multibody_joints.get_multibody_mut(self.mb).unwrap()
+    }
+
+    fn configure_motors(&mut self) {
+        let act = self.act.clone();
+        let ids = self.link_ids;
+        let mb = self.multibody_mut();
+        mb.damping_mut().fill(0.0);
+        for (k, &id) in ids.iter().enumerate() {
+            let data = &mut mb.link_mut(id).unwrap().joint.data;
+            data.set_motor_model(JointAxis::AngX, MotorModel::ForceBased);
+            data.set_motor_max_force(JointAxis::AngX, act.effort_limit);
+            if k < 12 {
+                data.set_motor(JointAxis::AngX, act.q0[k], 0.0, act.leg_kp, act.leg_kd);
+            } else {
+                data.set_motor_velocity(JointAxis::AngX, 0.0, act.wheel_kd);
+            }
+        }
+    }
+
+    /// Sets joint positions and velocities ([`JOINTS`] order), keeping the base pose.
+    pub fn set_joint_state(&mut self, q: &[f32; 16], qd: &[f32; 16]) {
+        let (ids, dof) = (self.link_ids, self.dof);
+        let mb = self.multibody_joints.get_multibody_mut(self.mb).unwrap();
+        let n = mb.ndofs();
+        let mut disp = vec![0.0f32; n];
+        for k in 0..16 {
+            let cur = mb.link(ids[k]).unwrap().joint().coords()[3];
+            disp[dof[k]] = q[k] - cur;
+        }
+        mb.apply_displacements(&disp);
+        let mut v = mb.generalized_velocity_mut();
+        for k in 0..16 {
+            v[dof[k]] = qd[k];
+        }
+        mb.forward_kinematics(&self.bodies, true);
+        mb.update_rigid_bodies(&mut self.bodies, true);
+    }
+
+    /// Sets the motor targets: leg positions (rad) for the first 12 entries, wheel
+    /// velocities (rad/s) for the last 4.
+    pub fn set_targets(&mut self, targets: &[f32; 16]) {
+        let act = self.act.clone();
+        let ids = self.link_ids;
+        let mb = self.multibody_mut();
+        for (k, &id) in ids.iter().enumerate() {
+            let data = &mut mb.link_mut(id).unwrap().joint.data;
+            if k < 12 {
+                data.set_motor(JointAxis::AngX, targets[k], 0.0, act.leg_kp, act.leg_kd);
+            } else {
+                data.set_motor_velocity(JointAxis::AngX, targets[k], act.wheel_kd);
+            }
+        }
+    }
+
+    /// One physics step.
+    pub fn step(&mut self) {
+        self.pipeline.step(
+            self.gravity,
+            &self.params,
+            &mut self.islands,
+            &mut self.broad_phase,
+            &mut self.narrow_phase,
+            &mut self.bodies,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            &mut self.soft_bodies,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+    }
+
+    /// Base pose (link frame) in the world.
+    pub fn base_pose(&self) -> Pose {
+        *self.bodies[self.root].position()
+    }
+
+    /// Base COM linear velocity and angular velocity, world frame.
+    pub fn base_velocity(&self) -> (Vector, Vector) {
+        let v = self.multibody().generalized_velocity();
+        (Vector::new(v[0], v[1], v[2]), Vector::new(v[3], v[4], v[5]))
+    }
+
+    /// Joint positions and velocities in [`JOINTS`] order.
+    pub fn joint_state(&self) -> ([f32; 16], [f32; 16]) {
+        let mb = self.multibody();
+        let v = mb.generalized_velocity();
+        let mut q = [0.0; 16];
+        let mut qd = [0.0; 16];
+        for k in 0..16 {
+            q[k] = mb.link(self.link_ids[k]).unwrap().joint().coords()[3];
+            qd[k] = v[self.dof[k]];
+        }
+        (q, qd)
+    }
+
+    /// Contact force on each wheel from the environment (world frame, N), over the last step.
+    pub fn wheel_contact_forces(&self) -> [Vector; 4] {
+        let mut out = [Vector::ZERO; 4];
+        for (k, &wheel) in self.wheel_colliders.iter().enumerate() {
+            for pair in self.narrow_phase.contact_pairs_with(wheel) {
+                let sign = if pair.collider1 == wheel { -1.0 } else { 1.0 };
+                out[k] += pair.total_impulse() * (sign / self.params.dt);
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,75 @@
+//! Physics against known figures (MuJoCo on the same URDF; reference §1): mass, stance
+//! height, wheel load, v = ω·r.
+
+use locowm_sim::{Actuation, PhysicsConfig, World, default_urdf};
+
+fn standing_world() -> World {
+    World::new(&default_urdf(), &PhysicsConfig::default(), Actuation::default(), 0.45).unwrap()
+}
+
+#[test]
+fn total_mass_is_nominal() {
+    let w = standing_world();
+    assert!((w.mass() - 19.806).abs() < 0.01, "mass {}", w.mass());
+}
+
+fn settle(w: &mut World, seconds: f32) {
+    for _ in 0..(seconds / 0.005) as usize {
+        w.step();
+    }
+}
+
+fn pitch_roll(w: &World) -> (f32, f32) {
+    let (_, pitch, roll) = w.base_pose().rotation.to_euler(rapier3d::glamx::EulerRot::ZYX);
+    (pitch, roll)
+}
+
+/// MuJoCo: base at 0.38–0.39 m within 2 s, drifting < 1 cm/s.
+#[test]
+fn stands_at_the_default_pose() {
+    let mut w = standing_world();
+    settle(&mut w, 2.0);
+    let z0 = w.base_pose().translation.z;
+    settle(&mut w, 0.5);
+    let z1 = w.base_pose().translation.z;
+    assert!((0.38..=0.39).contains(&z1), "stance height {z1}");
+    assert!(((z1 - z0) / 0.5).abs() < 0.01, "drift {} m/s", (z1 - z0) / 0.5);
+    let (pitch, roll) = pitch_roll(&w);
+    assert!(pitch.abs() < 0.02 && roll.abs() < 0.02, "pitch {pitch} roll {roll}");
+}
+
+/// Standing still, the ground carries the whole weight: Σ wheel normal force = m·g ± 2 %.
+#[test]
+fn wheels_carry_the_weight() {
+    let mut w = standing_world();
+    settle(&mut w, 2.0);
+    let mut sum = 0.0;
+    for _ in 0..20 {
+        w.step();
+        sum += w.wheel_contact_forces().iter().map(|f| f.z).sum::<f32>();
+    }
+    let fz = sum / 20.0;
+    let mg = w.mass() * 9.81;
+    assert!((fz - mg).abs() < 0.02 * mg, "Σ normal force {fz} vs m·g {mg}");
+}
+
+/// Wheels ramped to 10 rad/s over 1 s roll at v = ω·r = 0.86 m/s (± 0.03), level.
+#[test]
+fn drives_at_omega_times_r() {
+    let mut w = standing_world();
+    settle(&mut w, 1.0);
+    let mut targets = Actuation::default().q0;
+    for i in 0..600 {
+        let omega = 10.0 * ((i + 1) as f32 * 0.005).min(1.0);
+        for t in &mut targets[12..] {
+            *t = omega;
+        }
+        w.set_targets(&targets);
+        w.step();
+    }
+    let (v, _) = w.base_velocity();
+    let (pitch, _) = pitch_roll(&w);
+    assert!((v.x - 0.86).abs() < 0.03, "forward speed {}", v.x);
+    assert!(v.y.abs() < 0.05, "lateral drift {}", v.y);
+    assert!(pitch.abs() < 0.05, "pitch {pitch}");
+}
