@@ -9,10 +9,11 @@
 
 use std::path::PathBuf;
 
+pub mod terrain;
 pub mod urdf;
 mod world;
 
-pub use world::{Actuation, PhysicsConfig, World};
+pub use world::{Actuation, Ground, PhysicsConfig, RobotModel, World};
 
 /// The 16 actuated joints in the order used by actions, joint observations and torques:
 /// the 12 leg joints leg-major (FR, FL, RR, RL; hip, thigh, calf), then the 4 wheels in the

@@ -64,7 +64,63 @@ impl Default for PhysicsConfig {
     }
 }
 
-/// A Go2-W in a rapier world on flat ground.
+/// The robot description, loaded, validated and with fixed links merged, once for all
+/// worlds.
+#[derive(Clone, Debug)]
+pub struct RobotModel {
+    /// Merged description.
+    pub robot: urdf_rs::Robot,
+    /// Total mass, kg.
+    pub mass: f32,
+    /// Name of the root link.
+    pub root: String,
+}
+
+impl RobotModel {
+    /// Loads `path` (see [`load_urdf`]) and merges its fixed links.
+    pub fn load(path: &Path) -> Result<Self, SimError> {
+        let raw = load_urdf(path, &JOINTS)?;
+        let robot = merge_fixed_links(&raw);
+        let root = robot
+            .links
+            .iter()
+            .find(|l| !robot.joints.iter().any(|j| j.child.link == l.name))
+            .map(|l| l.name.clone())
+            .expect("load_urdf checked there is one root");
+        Ok(Self {
+            mass: total_mass(&robot) as f32,
+            robot,
+            root,
+        })
+    }
+}
+
+/// The ground collider's shape (shared between worlds) and pose.
+#[derive(Clone)]
+pub struct Ground {
+    /// Shape, usually a height field.
+    pub shape: SharedShape,
+    /// Pose in the world.
+    pub pose: Pose,
+}
+
+impl std::fmt::Debug for Ground {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ground")
+            .field("pose", &self.pose)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Ground {
+    /// The collider for a height map.
+    pub fn from_heightmap(map: &crate::terrain::HeightMap) -> Self {
+        let (shape, pose) = map.collider_shape();
+        Self { shape, pose }
+    }
+}
+
+/// A Go2-W in a rapier world.
 pub struct World {
     pipeline: PhysicsPipeline,
     /// Integration parameters (dt, substeps).
@@ -100,18 +156,17 @@ impl std::fmt::Debug for World {
 }
 
 impl World {
-    /// Loads the URDF, merges fixed links, builds the multibody with a free base standing
-    /// at the default pose with its base at `base_z`, and a flat ground at z = 0.
-    pub fn new(urdf: &Path, physics: &PhysicsConfig, act: Actuation, base_z: f32) -> Result<Self, SimError> {
-        let robot = merge_fixed_links(&load_urdf(urdf, &JOINTS)?);
-        let mass = total_mass(&robot) as f32;
+    /// Builds the multibody (free base at `base_z`, default pose) on `ground`.
+    pub fn new(model: &RobotModel, ground: &Ground, physics: &PhysicsConfig, act: Actuation, base_z: f32) -> Self {
+        let robot = &model.robot;
+        let mass = model.mass;
         let opts = UrdfLoaderOptions {
             rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
             collider_blueprint: ColliderBuilder::default().density(0.0).friction(1.0),
             shift: Pose::from_translation(Vector::new(0.0, 0.0, base_z)),
             ..Default::default()
         };
-        let mut urdf_robot = UrdfRobot::from_robot(&robot, opts, Path::new("."));
+        let mut urdf_robot = UrdfRobot::from_robot(robot, opts, Path::new("."));
         let link_names: Vec<String> = urdf_robot
             .links
             .iter()
@@ -140,11 +195,7 @@ impl World {
         let body_of = |name: &str| -> Option<RigidBodyHandle> {
             link_names.iter().position(|n| n == name).map(|i| handles.links[i].body)
         };
-        let root = body_of("base").ok_or_else(|| SimError::Urdf {
-            path: urdf.to_path_buf(),
-            field: "link base".into(),
-            reason: "missing".into(),
-        })?;
+        let root = body_of(&model.root).expect("validated by RobotModel::load");
         let mb = multibody_joints
             .rigid_body_link(root)
             .expect("root is in a multibody")
@@ -167,9 +218,8 @@ impl World {
             let li = link_names.iter().position(|n| n == link).expect("wheel link");
             wheel_colliders[k] = handles.links[li].colliders[0].handle;
         }
-        // Ground: a large fixed box whose top face is z = 0.
-        let ground = ColliderBuilder::cuboid(50.0, 50.0, 0.5)
-            .translation(Vector::new(0.0, 0.0, -0.5))
+        let ground = ColliderBuilder::new(ground.shape.clone())
+            .position(ground.pose)
             .friction(physics.ground_friction)
             .build();
         colliders.insert(ground);
@@ -204,7 +254,7 @@ impl World {
         w.configure_motors();
         let q0 = w.act.q0;
         w.set_joint_state(&q0, &[0.0; 16]);
-        Ok(w)
+        w
     }
 
     /// Total mass of the robot (kg), as loaded.

@@ -1,10 +1,37 @@
 //! Physics against known figures (MuJoCo on the same URDF; reference §1): mass, stance
 //! height, wheel load, v = ω·r.
 
-use locowm_sim::{Actuation, PhysicsConfig, World, default_urdf};
+use locowm_sim::terrain::{HeightMap, TerrainGrid};
+use locowm_sim::{Actuation, Ground, PhysicsConfig, RobotModel, World, default_urdf};
+use rapier3d::prelude::*;
 
 fn standing_world() -> World {
-    World::new(&default_urdf(), &PhysicsConfig::default(), Actuation::default(), 0.45).unwrap()
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let ground = Ground::from_heightmap(&TerrainGrid::flat().build());
+    World::new(&model, &ground, &PhysicsConfig::default(), Actuation::default(), 0.45)
+}
+
+/// The collider is the sampled map: ray casts onto it hit where `height_at` says.
+#[test]
+fn heightfield_collider_matches_sampled_heights() {
+    let mut g = TerrainGrid::stage1();
+    g.rows = 2;
+    g.columns = g.columns[6..9].to_vec();
+    let map: HeightMap = g.build();
+    let ground = Ground::from_heightmap(&map);
+    let mut worst = 0.0f32;
+    for k in 0..400 {
+        let x = -6.0 + (k % 20) as f32 * 0.61;
+        let y = -10.0 + (k / 20) as f32 * 0.97;
+        let ray = Ray::new(Vector::new(x, y, 5.0), Vector::new(0.0, 0.0, -1.0));
+        let toi = ground
+            .shape
+            .cast_ray(&ground.pose, &ray, 20.0, true)
+            .expect("ray hits the field");
+        worst = worst.max((5.0 - toi - map.height_at(x, y)).abs());
+    }
+    assert!(worst < 1e-4, "ray-cast vs sampled height differ by {worst}");
+    assert!(map.h.iter().any(|&h| h > 0.01), "the test map has relief");
 }
 
 #[test]

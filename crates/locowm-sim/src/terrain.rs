@@ -1,0 +1,390 @@
+//! Height-field terrains: tile generators, the training grid with difficulty rows, and fast
+//! height queries by sampling the field (never by ray casts).
+//!
+//! Layout: vertex `(ix, iy)` sits at world `(x0 + ix·res, y0 + iy·res)`; heights are stored
+//! row-major by y (`h[iy·nx + ix]`). The rapier collider is the same grid (parry's Y-up field
+//! rotated so that its rows run along world +X and its columns along world +Y), and
+//! [`HeightMap::height_at`] interpolates on parry's own triangle split, so the sampled height
+//! is the height the wheels touch.
+
+use rapier3d::glamx::Mat3;
+use rapier3d::prelude::*;
+
+/// Heights on a regular grid, in metres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeightMap {
+    /// Vertices along x.
+    pub nx: usize,
+    /// Vertices along y.
+    pub ny: usize,
+    /// Grid spacing, m.
+    pub res: f32,
+    /// World x of vertex column 0.
+    pub x0: f32,
+    /// World y of vertex row 0.
+    pub y0: f32,
+    /// `h[iy·nx + ix]`.
+    pub h: Vec<f32>,
+}
+
+impl HeightMap {
+    /// A flat map covering `[x0, x0 + (nx−1)·res] × [y0, y0 + (ny−1)·res]`.
+    pub fn flat(nx: usize, ny: usize, res: f32, x0: f32, y0: f32) -> Self {
+        Self {
+            nx,
+            ny,
+            res,
+            x0,
+            y0,
+            h: vec![0.0; nx * ny],
+        }
+    }
+
+    /// Height at vertex `(ix, iy)`.
+    #[inline]
+    pub fn at(&self, ix: usize, iy: usize) -> f32 {
+        self.h[iy * self.nx + ix]
+    }
+
+    /// Terrain height under world `(x, y)`, interpolated on the collider's triangles.
+    /// Points outside the map read the nearest edge.
+    #[inline]
+    pub fn height_at(&self, x: f32, y: f32) -> f32 {
+        let fx = ((x - self.x0) / self.res).clamp(0.0, (self.nx - 1) as f32);
+        let fy = ((y - self.y0) / self.res).clamp(0.0, (self.ny - 1) as f32);
+        let ix = (fx as usize).min(self.nx - 2);
+        let iy = (fy as usize).min(self.ny - 2);
+        // parry: row i ↔ x, column j ↔ y; triangles (p00, p10, p01) and (p10, p11, p01) with
+        // p10 = (i+1, j), p01 = (i, j+1). v along x, u along y.
+        let (v, u) = (fx - ix as f32, fy - iy as f32);
+        let h00 = self.at(ix, iy);
+        let h10 = self.at(ix + 1, iy);
+        let h01 = self.at(ix, iy + 1);
+        let h11 = self.at(ix + 1, iy + 1);
+        if u + v <= 1.0 {
+            h00 + v * (h10 - h00) + u * (h01 - h00)
+        } else {
+            h11 + (1.0 - v) * (h01 - h11) + (1.0 - u) * (h10 - h11)
+        }
+    }
+
+    /// Extent along x and y, m.
+    pub fn size(&self) -> (f32, f32) {
+        ((self.nx - 1) as f32 * self.res, (self.ny - 1) as f32 * self.res)
+    }
+
+    /// The rapier shape (shared: every world's collider can point at the same field) and
+    /// its pose.
+    pub fn collider_shape(&self) -> (SharedShape, Pose) {
+        let (sx, sy) = self.size();
+        let heights = Array2::new(self.nx, self.ny, self.h.clone());
+        let shape = SharedShape::heightfield_with_flags(
+            heights,
+            Vector::new(sy, 1.0, sx),
+            HeightFieldFlags::FIX_INTERNAL_EDGES,
+        );
+        // local x → world Y, local y → world Z, local z → world X
+        let rot = Rotation::from_mat3(&Mat3::from_cols(Vector::Y, Vector::Z, Vector::X));
+        let pose = Pose::from_parts(Vector::new(self.x0 + sx / 2.0, self.y0 + sy / 2.0, 0.0), rot);
+        (shape, pose)
+    }
+}
+
+/// One kind of terrain tile. `s` (difficulty or tier) in `[0, 1]` scales the feature.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TileKind {
+    /// Flat plane.
+    Flat,
+    /// Perlin-like rough ground, heights `0 … max_height·s` (reference §9.3).
+    Perlin {
+        /// Height at difficulty 1, m (0.10 in training).
+        max_height: f32,
+        /// Noise frequency relative to the pixel count (0.7 / 0.75).
+        frequency: f32,
+        /// Octaves (2).
+        octaves: u32,
+    },
+    /// Independent uniform heights per vertex in `[0, max_height]`, quantised to 5 mm;
+    /// difficulty-independent, as in the authors' framework (reference §9.2 / §12.15).
+    RandomUniform {
+        /// Maximum height, m (0.05 stage 1, 0.10 transport).
+        max_height: f32,
+    },
+    /// Sinusoidal waves along x: `A sin(2πx/λ)`, `A = amplitude·s`, `λ = 1.55 + 0.1·s`.
+    Wave {
+        /// Amplitude at difficulty 1, m (0.10).
+        amplitude: f32,
+    },
+    /// Evaluation slope ridge: up-ramp of slope `0.30·s` over 1 m starting 1 m ahead of the
+    /// tile centre, 0.4 m plateau, 1 m down-ramp.
+    SlopeRidge,
+    /// Evaluation speed bumps: 0.2 m long blocks of height `0.12·s`, every 1 m.
+    Bumps,
+    /// Evaluation one-sided bridge: the +y half raised by `0.25·s`.
+    Bridge,
+}
+
+/// Deterministic pseudo-random value in `[0, 1)` for integer coordinates (a hash, so tiles
+/// need no RNG state and a given seed always gives the same field).
+fn hash01(seed: u64, a: i64, b: i64, c: i64) -> f32 {
+    let mut z = seed
+        ^ (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (b as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (c as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// Periodic value noise on an `n × n` pixel tile: per octave a `g × g` grid of U(−1, 1)
+/// values (g = max(2, n·frequency·2^o)), bilinearly zoomed with wrap, weighted 0.5^o,
+/// normalised by the weight sum → `[−1, 1]`.
+fn perlin_like(n: usize, ix: usize, iy: usize, frequency: f32, octaves: u32, seed: u64) -> f32 {
+    let mut total = 0.0f32;
+    let mut weights = 0.0f32;
+    for o in 0..octaves {
+        let g = ((n as f32 * frequency * (1 << o) as f32) as usize).clamp(2, n.max(2));
+        let amp = 0.5f32.powi(o as i32);
+        let fx = ix as f32 / n as f32 * g as f32;
+        let fy = iy as f32 / n as f32 * g as f32;
+        let (gx, gy) = (fx as usize, fy as usize);
+        let (tx, ty) = (fx - gx as f32, fy - gy as f32);
+        let v = |a: usize, b: usize| 2.0 * hash01(seed, o as i64, (a % g) as i64, (b % g) as i64) - 1.0;
+        let top = v(gx, gy) * (1.0 - tx) + v(gx + 1, gy) * tx;
+        let bot = v(gx, gy + 1) * (1.0 - tx) + v(gx + 1, gy + 1) * tx;
+        total += amp * (top * (1.0 - ty) + bot * ty);
+        weights += amp;
+    }
+    (total / weights).clamp(-1.0, 1.0)
+}
+
+/// Width of the linear ramp to zero at every tile edge, m. Tiles of different kinds then
+/// meet without a cliff and without the authors' one-pixel zero notch (docs/decisions.md).
+pub const EDGE_TAPER: f32 = 0.25;
+
+/// Height of a tile of `kind` at local offset `(dx, dy)` from its centre, for a square tile
+/// of side `size` sampled at `res`. `seed` fixes the random kinds.
+pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size: f32, res: f32, seed: u64) -> f32 {
+    let half = size / 2.0;
+    let raw = match kind {
+        TileKind::Flat => 0.0,
+        TileKind::Perlin {
+            max_height,
+            frequency,
+            octaves,
+        } => {
+            let n = (size / res).round() as usize;
+            let ix = (((dx + half) / res).round() as usize).min(n);
+            let iy = (((dy + half) / res).round() as usize).min(n);
+            let v = perlin_like(n, ix % n.max(1), iy % n.max(1), frequency, octaves, seed);
+            max_height * s * (v + 1.0) / 2.0
+        }
+        TileKind::RandomUniform { max_height } => {
+            let ix = ((dx + half) / res).round() as i64;
+            let iy = ((dy + half) / res).round() as i64;
+            let steps = (max_height / 0.005).round() as i64;
+            let k = (hash01(seed, 7, ix, iy) * (steps + 1) as f32) as i64;
+            k.min(steps) as f32 * 0.005
+        }
+        TileKind::Wave { amplitude } => {
+            let lambda = 1.55 + 0.10 * s;
+            amplitude * s * (std::f32::consts::TAU * dx / lambda).sin()
+        }
+        TileKind::SlopeRidge => {
+            let slope = 0.30 * s;
+            let x = dx - 1.0;
+            if (0.0..1.0).contains(&x) {
+                slope * x
+            } else if (1.0..1.4).contains(&x) {
+                slope
+            } else if (1.4..2.4).contains(&x) {
+                slope * (2.4 - x)
+            } else {
+                0.0
+            }
+        }
+        TileKind::Bumps => {
+            // blocks centred at ±0.5, ±1.5, … m from the tile centre, 0.2 m long
+            let phase = (dx.abs() - 0.5).rem_euclid(1.0);
+            let inside = !(0.1..=0.9).contains(&phase) && dx.abs() < half - 0.3;
+            if inside { 0.12 * s } else { 0.0 }
+        }
+        TileKind::Bridge => {
+            if dy >= 0.0 {
+                0.25 * s
+            } else {
+                0.0
+            }
+        }
+    };
+    // Taper to zero at the tile edge (the bridge keeps its height along x: it is one
+    // continuous raised lane in evaluation).
+    let ex = (half - dx.abs()) / EDGE_TAPER;
+    let ey = (half - dy.abs()) / EDGE_TAPER;
+    let fade = match kind {
+        TileKind::Bridge => ey.clamp(0.0, 1.0),
+        _ => ex.min(ey).clamp(0.0, 1.0),
+    };
+    raw * fade
+}
+
+/// A grid of square tiles: `rows` along x (difficulty increases with the row), `cols`
+/// along y (one kind per column), surrounded by a flat border.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TerrainGrid {
+    /// Tile side, m.
+    pub tile: f32,
+    /// Flat border around the grid, m.
+    pub border: f32,
+    /// Grid spacing, m.
+    pub res: f32,
+    /// Difficulty rows.
+    pub rows: usize,
+    /// Kind of each column.
+    pub columns: Vec<TileKind>,
+    /// Seed for the random kinds.
+    pub seed: u64,
+}
+
+impl TerrainGrid {
+    /// Stage-1 training terrain (reference §9.2): 10 rows × 20 columns of 8 m tiles at
+    /// 0.1 m, columns 0–6 flat, 7–13 Perlin (0–0.10 m × difficulty), 14–19 random 0–0.05 m.
+    pub fn stage1() -> Self {
+        let mut columns = vec![TileKind::Flat; 7];
+        columns.extend(
+            [TileKind::Perlin {
+                max_height: 0.10,
+                frequency: 0.7,
+                octaves: 2,
+            }; 7],
+        );
+        columns.extend([TileKind::RandomUniform { max_height: 0.05 }; 6]);
+        Self {
+            tile: 8.0,
+            border: 20.0,
+            res: 0.1,
+            rows: 10,
+            columns,
+            seed: 42,
+        }
+    }
+
+    /// A single flat tile (tests, benchmarks).
+    pub fn flat() -> Self {
+        Self {
+            tile: 8.0,
+            border: 20.0,
+            res: 0.1,
+            rows: 1,
+            columns: vec![TileKind::Flat],
+            seed: 0,
+        }
+    }
+
+    /// Difficulty of row `r`: `(r + 0.5) / rows`.
+    pub fn difficulty(&self, row: usize) -> f32 {
+        (row as f32 + 0.5) / self.rows as f32
+    }
+
+    /// World `(x, y)` of the centre of tile `(row, col)`. The grid is centred on the origin.
+    pub fn tile_centre(&self, row: usize, col: usize) -> (f32, f32) {
+        let (w, h) = (self.rows as f32 * self.tile, self.columns.len() as f32 * self.tile);
+        (
+            -w / 2.0 + (row as f32 + 0.5) * self.tile,
+            -h / 2.0 + (col as f32 + 0.5) * self.tile,
+        )
+    }
+
+    /// Builds the height map.
+    pub fn build(&self) -> HeightMap {
+        let (w, h) = (self.rows as f32 * self.tile, self.columns.len() as f32 * self.tile);
+        let nx = ((w + 2.0 * self.border) / self.res).round() as usize + 1;
+        let ny = ((h + 2.0 * self.border) / self.res).round() as usize + 1;
+        let (x0, y0) = (-w / 2.0 - self.border, -h / 2.0 - self.border);
+        let mut map = HeightMap::flat(nx, ny, self.res, x0, y0);
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let (x, y) = (x0 + ix as f32 * self.res, y0 + iy as f32 * self.res);
+                let (gx, gy) = ((x + w / 2.0) / self.tile, (y + h / 2.0) / self.tile);
+                if gx < 0.0 || gy < 0.0 || gx >= self.rows as f32 || gy >= self.columns.len() as f32 {
+                    continue;
+                }
+                let (row, col) = (gx as usize, gy as usize);
+                let (cx, cy) = self.tile_centre(row, col);
+                let kind = self.columns[col];
+                let v = tile_height(
+                    kind,
+                    self.difficulty(row),
+                    x - cx,
+                    y - cy,
+                    self.tile,
+                    self.res,
+                    self.seed,
+                );
+                // quantise to the 5 mm vertical step of the authors' height fields
+                map.h[iy * nx + ix] = (v / 0.005).round() * 0.005;
+            }
+        }
+        map
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn height_at_interpolates_on_the_grid() {
+        let mut m = HeightMap::flat(3, 3, 1.0, 0.0, 0.0);
+        m.h[4] = 1.0; // vertex (1, 1)
+        assert_eq!(m.height_at(1.0, 1.0), 1.0);
+        assert_eq!(m.height_at(0.0, 0.0), 0.0);
+        // the cell diagonal runs from (1, 0) to (0, 1), as in parry's triangulation
+        assert_eq!(m.height_at(0.5, 0.5), 0.0);
+        assert!((m.height_at(0.75, 0.75) - 0.5).abs() < 1e-6);
+        assert!((m.height_at(1.5, 1.0) - 0.5).abs() < 1e-6);
+        // outside: clamped to the edge
+        assert_eq!(m.height_at(-5.0, -5.0), 0.0);
+    }
+
+    #[test]
+    fn tiles_scale_with_difficulty_and_fade_at_edges() {
+        let k = TileKind::SlopeRidge;
+        assert!((tile_height(k, 1.0, 2.0, 0.0, 8.0, 0.1, 0) - 0.30).abs() < 1e-6);
+        assert!((tile_height(k, 0.5, 2.0, 0.0, 8.0, 0.1, 0) - 0.15).abs() < 1e-6);
+        assert!((tile_height(TileKind::Bridge, 1.0, 0.0, 3.99, 8.0, 0.1, 0) - 0.25 * 0.04).abs() < 1e-6);
+        assert_eq!(
+            tile_height(TileKind::Bridge, 1.0, 3.99, 1.0, 8.0, 0.1, 0),
+            0.25,
+            "bridge is continuous along x"
+        );
+        let p = TileKind::Perlin {
+            max_height: 0.1,
+            frequency: 0.7,
+            octaves: 2,
+        };
+        for i in 0..50 {
+            let v = tile_height(p, 1.0, -3.0 + i as f32 * 0.1, 0.3, 8.0, 0.1, 42);
+            assert!((0.0..=0.1).contains(&v));
+        }
+        assert_eq!(tile_height(p, 1.0, 4.0, 0.0, 8.0, 0.1, 42), 0.0);
+    }
+
+    #[test]
+    fn grid_layout() {
+        let g = TerrainGrid::stage1();
+        assert_eq!(g.tile_centre(0, 0), (-36.0, -76.0));
+        let m = g.build();
+        assert_eq!(m.size(), (120.0, 200.0));
+        // rough columns have relief in the hardest row, flat ones none
+        let relief = |col: usize| {
+            let (cx, cy) = g.tile_centre(9, col);
+            (0..40)
+                .map(|k| m.height_at(cx - 2.0 + k as f32 * 0.1, cy))
+                .fold(0.0f32, f32::max)
+        };
+        assert_eq!(relief(0), 0.0);
+        assert!(relief(8) > 0.02 && relief(15) > 0.01, "{} {}", relief(8), relief(15));
+    }
+}
