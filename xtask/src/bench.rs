@@ -27,7 +27,13 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             flags.finish()?;
             bench_ppo(as_json, seeds, steps)
         }
-        other => bail!("unknown bench {other:?}: expected nn or ppo"),
+        "sim" => {
+            let as_json = flags.switch("--json");
+            let steps: usize = flags.parsed("--steps")?.unwrap_or(300);
+            flags.finish()?;
+            bench_sim(as_json, steps)
+        }
+        other => bail!("unknown bench {other:?}: expected sim, nn or ppo"),
     }
 }
 
@@ -174,5 +180,49 @@ fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {
     }
     let out = json!({"bench": "ppo", "task": "pendulum", "threads": 1, "runs": runs});
     println!("{out}");
+    Ok(())
+}
+
+fn bench_sim(as_json: bool, steps: usize) -> Result<()> {
+    use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, TerrainChoice, default_urdf};
+    let model = RobotModel::load(&default_urdf())?;
+    let all = rayon::current_num_threads();
+    let mut cases = Vec::new();
+    for (envs, threads) in [(1usize, 1usize), (64, all)] {
+        for (terrain, choice) in [("flat", TerrainChoice::Flat), ("rough", TerrainChoice::Rough)] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+            let rate = pool.install(|| {
+                let cfg = EnvConfig {
+                    terrain: choice,
+                    ..Default::default()
+                };
+                let mut env = Go2wVecEnv::new(cfg, model.clone(), envs);
+                env.reset(0);
+                let mut rng = Rng::seed_from_u64(1);
+                let actions: Vec<Vec<f32>> = (0..16)
+                    .map(|_| (0..envs * 16).map(|_| rng.random_range(-0.5f32..0.5)).collect())
+                    .collect();
+                let n = if envs == 1 { steps * 8 } else { steps };
+                for a in actions.iter().take(8) {
+                    env.step(a);
+                }
+                let reps: Vec<f64> = (0..5)
+                    .map(|_| {
+                        let t = Instant::now();
+                        for i in 0..n / 5 {
+                            env.step(&actions[i % actions.len()]);
+                        }
+                        (n / 5 * envs) as f64 / t.elapsed().as_secs_f64()
+                    })
+                    .collect();
+                median(reps)
+            });
+            if !as_json {
+                eprintln!("{envs:>3} envs, {threads} threads, {terrain:>5}: {rate:>8.0} control steps/s");
+            }
+            cases.push(json!({"name": format!("{envs}env_{terrain}"), "envs": envs, "threads": threads, "terrain": terrain, "control_steps_per_s": rate}));
+        }
+    }
+    println!("{}", json!({"bench": "sim", "cases": cases}));
     Ok(())
 }

@@ -13,6 +13,9 @@ cargo xtask <command> [options]
 
 commands:
   ci                  cargo fmt --check, cargo clippy -D warnings, cargo test (what CI runs)
+  bench sim [--json] [--steps N]
+                      control steps/s (physics, observations and rewards) for 1 env on 1
+                      thread and 64 envs on all threads, on flat and rough terrain
   bench nn [--json] [--torch PYTHON]
                       MLP forward / training throughput (actor 262-512-256-128-16, critic
                       488-512-256-128-1) on 1 and 2 threads; with --torch, the PyTorch peer

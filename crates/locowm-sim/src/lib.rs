@@ -9,10 +9,19 @@
 
 use std::path::PathBuf;
 
+pub mod commands;
+pub mod config;
+mod env;
+pub mod rewards;
 pub mod terrain;
 pub mod urdf;
 mod world;
 
+pub use config::{EnvConfig, Randomization, Task, TerrainChoice};
+pub use env::{
+    ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY, POLICY_OBS,
+    SCAN_POINTS, StepInfo, StepOutput, WM_TARGET, lowpass_alpha,
+};
 pub use world::{Actuation, Ground, PhysicsConfig, RobotModel, World};
 
 /// The 16 actuated joints in the order used by actions, joint observations and torques:

@@ -270,6 +270,14 @@ impl TerrainGrid {
         }
     }
 
+    /// One row of rough tiles at full difficulty: 4 Perlin then 4 random-uniform columns.
+    pub fn rough() -> Self {
+        let g = Self::stage1();
+        let mut columns = vec![g.columns[7]; 4];
+        columns.extend([g.columns[14]; 4]);
+        Self { rows: 1, columns, ..g }
+    }
+
     /// A single flat tile (tests, benchmarks).
     pub fn flat() -> Self {
         Self {
@@ -282,9 +290,13 @@ impl TerrainGrid {
         }
     }
 
-    /// Difficulty of row `r`: `(r + 0.5) / rows`.
+    /// Difficulty of row `r`: `(r + 0.5) / rows`, or 1 for a single row.
     pub fn difficulty(&self, row: usize) -> f32 {
-        (row as f32 + 0.5) / self.rows as f32
+        if self.rows == 1 {
+            1.0
+        } else {
+            (row as f32 + 0.5) / self.rows as f32
+        }
     }
 
     /// World `(x, y)` of the centre of tile `(row, col)`. The grid is centred on the origin.

@@ -142,8 +142,15 @@ pub struct World {
     /// Offset of each actuated joint in the generalised coordinates.
     dof: [usize; 16],
     wheel_colliders: [ColliderHandle; 4],
+    /// Colliders of the base (index 0) and of each hip, thigh and calf (1..=12, [`JOINTS`]
+    /// leg order), for contact checks.
+    body_colliders: Vec<(usize, ColliderHandle)>,
     /// Actuation settings.
     pub act: Actuation,
+    /// Per-joint stiffness (legs) used by the motors.
+    pub kp: [f32; 16],
+    /// Per-joint damping used by the motors.
+    pub kd: [f32; 16],
     mass: f32,
 }
 
@@ -218,6 +225,22 @@ impl World {
             let li = link_names.iter().position(|n| n == link).expect("wheel link");
             wheel_colliders[k] = handles.links[li].colliders[0].handle;
         }
+        let mut body_colliders = Vec::new();
+        for (li, name) in link_names.iter().enumerate() {
+            let slot = if name == &model.root {
+                Some(0)
+            } else {
+                JOINTS[..12]
+                    .iter()
+                    .position(|j| j.trim_end_matches("_joint") == name)
+                    .map(|k| k + 1)
+            };
+            if let Some(slot) = slot {
+                for c in &handles.links[li].colliders {
+                    body_colliders.push((slot, c.handle));
+                }
+            }
+        }
         let ground = ColliderBuilder::new(ground.shape.clone())
             .position(ground.pose)
             .friction(physics.ground_friction)
@@ -248,6 +271,9 @@ impl World {
             link_ids,
             dof,
             wheel_colliders,
+            body_colliders,
+            kp: [act.leg_kp; 16],
+            kd: std::array::from_fn(|k| if k < 12 { act.leg_kd } else { act.wheel_kd }),
             act,
             mass,
         };
@@ -309,17 +335,88 @@ impl World {
     /// Sets the motor targets: leg positions (rad) for the first 12 entries, wheel
     /// velocities (rad/s) for the last 4.
     pub fn set_targets(&mut self, targets: &[f32; 16]) {
-        let act = self.act.clone();
-        let ids = self.link_ids;
+        let (ids, kp, kd) = (self.link_ids, self.kp, self.kd);
         let mb = self.multibody_mut();
         for (k, &id) in ids.iter().enumerate() {
             let data = &mut mb.link_mut(id).unwrap().joint.data;
             if k < 12 {
-                data.set_motor(JointAxis::AngX, targets[k], 0.0, act.leg_kp, act.leg_kd);
+                data.set_motor(JointAxis::AngX, targets[k], 0.0, kp[k], kd[k]);
             } else {
-                data.set_motor_velocity(JointAxis::AngX, targets[k], act.wheel_kd);
+                data.set_motor_velocity(JointAxis::AngX, targets[k], kd[k]);
             }
         }
+    }
+
+    /// The torque each motor applies for `targets` at joint state `(q, qd)`: the PD law
+    /// `kp(q* − q) − kd·q̇` (legs) or `kd(ω* − q̇)` (wheels), clipped to the effort limit.
+    /// rapier integrates the same law implicitly and exposes no motor impulse, so this is
+    /// evaluated on the state after the step (docs/decisions.md, "Applied torques").
+    pub fn motor_torques(&self, targets: &[f32; 16], q: &[f32; 16], qd: &[f32; 16]) -> [f32; 16] {
+        let lim = self.act.effort_limit;
+        std::array::from_fn(|k| {
+            let t = if k < 12 {
+                self.kp[k] * (targets[k] - q[k]) - self.kd[k] * qd[k]
+            } else {
+                self.kd[k] * (targets[k] - qd[k])
+            };
+            t.clamp(-lim, lim)
+        })
+    }
+
+    /// Places the base (link frame) at `pose` with COM velocity `linvel` and angular
+    /// velocity `angvel` (world frame), and the joints at `q`, `qd`; clears user forces.
+    pub fn reset_state(&mut self, pose: Pose, linvel: Vector, angvel: Vector, q: &[f32; 16], qd: &[f32; 16]) {
+        self.bodies[self.root].set_position(pose, true);
+        self.set_joint_state(q, qd);
+        let mb = self.multibody_joints.get_multibody_mut(self.mb).unwrap();
+        let mut v = mb.generalized_velocity_mut();
+        for k in 0..3 {
+            v[k] = linvel[k];
+            v[3 + k] = angvel[k];
+        }
+        mb.forward_kinematics(&self.bodies, true);
+        mb.update_rigid_bodies(&mut self.bodies, true);
+        let rb = &mut self.bodies[self.root];
+        rb.reset_forces(false);
+        rb.reset_torques(false);
+    }
+
+    /// Adds `dv` to the base's linear velocity (a velocity push).
+    pub fn add_base_velocity(&mut self, dv: Vector) {
+        let mb = self.multibody_mut();
+        let mut v = mb.generalized_velocity_mut();
+        for k in 0..3 {
+            v[k] += dv[k];
+        }
+    }
+
+    /// Sets the external force and torque (world frame) on the base for the next steps,
+    /// replacing the previous ones (rapier keeps user forces until reset).
+    pub fn set_base_wrench(&mut self, force: Vector, torque: Vector) {
+        let rb = &mut self.bodies[self.root];
+        rb.reset_forces(false);
+        rb.reset_torques(false);
+        rb.add_force(force, false);
+        rb.add_torque(torque, false);
+    }
+
+    /// Largest contact-force magnitude (N) on the base (slot 0) and on each hip, thigh and
+    /// calf (slots 1..=12) over the last step.
+    pub fn body_contact_forces(&self, out: &mut [f32; 13]) {
+        out.fill(0.0);
+        for &(slot, c) in &self.body_colliders {
+            for pair in self.narrow_phase.contact_pairs_with(c) {
+                let f = pair.total_impulse_magnitude() / self.params.dt;
+                out[slot] = out[slot].max(f);
+            }
+        }
+    }
+
+    /// Whether any body state is non-finite.
+    pub fn is_finite(&self) -> bool {
+        let mb = self.multibody();
+        let p = self.bodies[self.root].position();
+        mb.generalized_velocity().iter().all(|v| v.is_finite()) && p.translation.is_finite() && p.rotation.is_finite()
     }
 
     /// One physics step.

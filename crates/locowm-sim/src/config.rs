@@ -1,0 +1,229 @@
+//! Environment configuration: plain structs with LocoWM's defaults, loadable from TOML with
+//! unknown keys rejected and reward weights keyed by term name.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::rewards::{LOCOMOTION_WEIGHTS, RewardTerm, TRANSPORT_WEIGHTS};
+
+/// Which task the environment poses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Task {
+    /// Stage 1: velocity tracking (critic 452, locomotion rewards and terminations).
+    Locomotion,
+    /// Stage 2 / end-to-end: tracking plus gravity-direction tracking (critic 488).
+    Transport,
+}
+
+/// Terrain to build.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerrainChoice {
+    /// One flat 8 m tile.
+    Flat,
+    /// The stage-1 training grid (reference §9.2).
+    Stage1,
+    /// One row of the hardest stage-1 rough tiles (4 Perlin, 4 random): benchmarks, tests.
+    Rough,
+}
+
+/// Domain randomisation switches (reference §10). Each is on in training by default.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Randomization {
+    /// Reset yaw uniform in (−π, π); otherwise yaw 0.
+    pub reset_yaw: bool,
+    /// Reset base velocities (ranges of reference §10).
+    pub reset_velocity: bool,
+    /// Scale reset joint positions by U(0.95, 1.05) (locomotion only; hips stay 0).
+    pub reset_joint_scale: bool,
+    /// Constant external wrench on the base per episode: force U(±10) N, torque U(±10) N·m.
+    pub external_wrench: bool,
+    /// Multiply Kp and Kd by log-uniform(0.8, 1.2) at reset.
+    pub actuator_gains: bool,
+    /// Velocity pushes every U(6, 10) s: vx U(±0.5), vy U(±0.3) m/s.
+    pub pushes: bool,
+    /// Actuator delay of 0–3 physics steps drawn at reset (0 when off).
+    pub actuator_delay: bool,
+    /// Uniform observation noise on the policy observation.
+    pub observation_noise: bool,
+}
+
+impl Default for Randomization {
+    fn default() -> Self {
+        Self {
+            reset_yaw: true,
+            reset_velocity: true,
+            reset_joint_scale: true,
+            external_wrench: true,
+            actuator_gains: true,
+            pushes: true,
+            actuator_delay: true,
+            observation_noise: true,
+        }
+    }
+}
+
+impl Randomization {
+    /// Evaluation: everything off except actuator delay and observation noise (reference §10).
+    pub fn eval() -> Self {
+        Self {
+            reset_yaw: false,
+            reset_velocity: false,
+            reset_joint_scale: false,
+            external_wrench: false,
+            actuator_gains: false,
+            pushes: false,
+            actuator_delay: true,
+            observation_noise: true,
+        }
+    }
+
+    /// Everything off: a deterministic, noise-free environment (tests).
+    pub fn none() -> Self {
+        Self {
+            actuator_delay: false,
+            observation_noise: false,
+            ..Self::eval()
+        }
+    }
+}
+
+/// Everything an environment needs, with LocoWM's numbers as defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// Task.
+    pub task: Task,
+    /// Terrain.
+    pub terrain: TerrainChoice,
+    /// Physics step, s.
+    pub physics_dt: f32,
+    /// Physics steps per control step.
+    pub decimation: usize,
+    /// rapier substeps per physics step.
+    pub solver_iterations: usize,
+    /// Episode length, s.
+    pub episode_s: f32,
+    /// Randomisation switches.
+    pub randomization: Randomization,
+    /// Reward weights by term name; missing names take the task's default weight, unknown
+    /// names are a load error.
+    pub rewards: BTreeMap<String, f32>,
+    /// Spread initial episode counters uniformly over the episode (rsl_rl's "random
+    /// initial episode length"), so resets do not happen in lockstep.
+    pub random_initial_episode_length: bool,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            task: Task::Locomotion,
+            terrain: TerrainChoice::Stage1,
+            physics_dt: 0.005,
+            decimation: 4,
+            solver_iterations: 1,
+            episode_s: 20.0,
+            randomization: Randomization::default(),
+            rewards: BTreeMap::new(),
+            random_initial_episode_length: true,
+        }
+    }
+}
+
+/// A configuration error, naming the file and the field.
+#[derive(Debug, thiserror::Error)]
+#[error("{origin}: {field}: {reason}")]
+pub struct ConfigError {
+    /// File or other source.
+    pub origin: String,
+    /// The offending key.
+    pub field: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl EnvConfig {
+    /// Parses TOML; `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError {
+            origin: origin.into(),
+            field: e.span().map(|s| text[s].to_string()).unwrap_or_default(),
+            reason: e.message().to_string(),
+        })?;
+        cfg.validate(origin)?;
+        Ok(cfg)
+    }
+
+    /// Reads and parses a TOML file.
+    pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            origin: origin.clone(),
+            field: "file".into(),
+            reason: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, &origin)
+    }
+
+    /// Checks values and reward names.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |field: &str, reason: &str| {
+            Err(ConfigError {
+                origin: origin.into(),
+                field: field.into(),
+                reason: reason.into(),
+            })
+        };
+        if !(self.physics_dt > 0.0 && self.physics_dt <= 0.05) {
+            return bad("physics_dt", "must be in (0, 0.05] s");
+        }
+        if self.decimation == 0 {
+            return bad("decimation", "must be at least 1");
+        }
+        if self.solver_iterations == 0 {
+            return bad("solver_iterations", "must be at least 1");
+        }
+        if !(self.episode_s > 0.0) {
+            return bad("episode_s", "must be positive");
+        }
+        for (name, w) in &self.rewards {
+            if RewardTerm::from_name(name).is_none() {
+                return bad(&format!("rewards.{name}"), "unknown reward term");
+            }
+            if !w.is_finite() {
+                return bad(&format!("rewards.{name}"), "weight must be a finite number");
+            }
+        }
+        Ok(())
+    }
+
+    /// The weight of every term for this task: the task's default table overridden by
+    /// [`EnvConfig::rewards`]. Terms absent from the task's table have weight 0.
+    pub fn reward_weights(&self) -> Vec<(RewardTerm, f32)> {
+        let table = match self.task {
+            Task::Locomotion => LOCOMOTION_WEIGHTS,
+            Task::Transport => TRANSPORT_WEIGHTS,
+        };
+        RewardTerm::ALL
+            .iter()
+            .map(|&t| {
+                let default = table.iter().find(|(k, _)| *k == t).map_or(0.0, |(_, w)| *w);
+                (t, self.rewards.get(t.name()).copied().unwrap_or(default))
+            })
+            .collect()
+    }
+
+    /// Control step, s.
+    pub fn control_dt(&self) -> f32 {
+        self.physics_dt * self.decimation as f32
+    }
+
+    /// Control steps per episode.
+    pub fn episode_steps(&self) -> u32 {
+        (self.episode_s / self.control_dt()).round() as u32
+    }
+}

@@ -1,0 +1,892 @@
+//! The Go2-W environment: one robot per rapier world, stepped in parallel with automatic
+//! reset. Observations, rewards and terminations follow locowm-reference-facts §3, §6, §8.
+//!
+//! One control step (reference §0): process the raw action once (low-pass filter, targets),
+//! then `decimation` × (delay line → motors → physics step); then terminations, rewards,
+//! resets of finished environments, command updates, pushes, and finally observations.
+
+use rand::{Rng, SeedableRng};
+use rapier3d::prelude::*;
+use rayon::prelude::*;
+
+use crate::commands::{CommandProfile, CommandSampler};
+use crate::config::{EnvConfig, Task, TerrainChoice};
+use crate::rewards::{RewardInputs, RewardTerm};
+use crate::terrain::{HeightMap, TerrainGrid};
+use crate::world::{Actuation, Ground, PhysicsConfig, RobotModel, World};
+
+type EnvRng = rand_pcg::Pcg64Mcg;
+
+/// Policy observation width (reference §3.1).
+pub const POLICY_OBS: usize = 262;
+/// Critic width for locomotion (§3.2).
+pub const CRITIC_OBS_LOCOMOTION: usize = 452;
+/// Critic width for transport (§3.2).
+pub const CRITIC_OBS_TRANSPORT: usize = 488;
+/// World-model target width (§3.3).
+pub const WM_TARGET: usize = 9;
+/// Actions.
+pub const ACTIONS: usize = 16;
+/// Frames of history per observation term.
+pub const HISTORY: usize = 6;
+/// Height-scan points: 17 along x × 11 along y at 0.1 m.
+pub const SCAN_POINTS: usize = 187;
+
+const LEG_ALPHA_HZ: f32 = 5.0;
+const WHEEL_ALPHA_HZ: f32 = 15.0;
+const IDEAL_GRAVITY_HZ: f32 = 1.0;
+const G: f32 = 9.81;
+
+/// First-order low-pass coefficient at control rate `1/dt` for cut-off `hz`.
+pub fn lowpass_alpha(hz: f32, dt: f32) -> f32 {
+    1.0 - (-std::f32::consts::TAU * hz * dt).exp()
+}
+
+/// A frame-history buffer: `HISTORY` frames of `dim` values, oldest first.
+#[derive(Clone, Debug)]
+struct History {
+    dim: usize,
+    data: Vec<f32>,
+}
+
+impl History {
+    fn new(dim: usize) -> Self {
+        Self {
+            dim,
+            data: vec![0.0; dim * HISTORY],
+        }
+    }
+    fn push(&mut self, frame: &[f32], fill: bool) {
+        if fill {
+            for chunk in self.data.chunks_exact_mut(self.dim) {
+                chunk.copy_from_slice(frame);
+            }
+        } else {
+            self.data.copy_within(self.dim.., 0);
+            let n = self.data.len();
+            self.data[n - self.dim..].copy_from_slice(frame);
+        }
+    }
+}
+
+fn sanitize(x: f32, clip: f32) -> f32 {
+    if x.is_nan() { 0.0 } else { x.clamp(-clip, clip) }
+}
+
+fn rotate_inv(q: Rotation, v: Vector) -> [f32; 3] {
+    (q.inverse() * v).to_array()
+}
+
+/// Terrain shared by every environment.
+#[derive(Debug)]
+struct TerrainSetup {
+    map: HeightMap,
+    ground: Ground,
+    grid: TerrainGrid,
+}
+
+/// Where an environment spawns and its terrain-curriculum state.
+#[derive(Clone, Copy, Debug)]
+struct Origin {
+    row: usize,
+    col: usize,
+    x: f32,
+    y: f32,
+    z: f32,
+}
+
+/// One finished episode's per-term reward sums.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FinishedEpisode {
+    /// Environment index.
+    pub env: usize,
+    /// Control steps in the episode.
+    pub length: u32,
+    /// Sum of each [`RewardTerm::ALL`] term over the episode (× weight × dt).
+    pub term_sums: [f32; RewardTerm::ALL.len()],
+}
+
+/// Typed per-step information.
+#[derive(Clone, Debug, Default)]
+pub struct StepInfo {
+    /// `num_envs × 9` world-model targets read after the step (for an environment reset in
+    /// this step, its new episode's first state).
+    pub wm_target: Vec<f32>,
+    /// Episodes that ended in this step.
+    pub finished: Vec<FinishedEpisode>,
+    /// Environments reset this step because their state went non-finite.
+    pub nonfinite_resets: u64,
+    /// Non-finite resets since construction.
+    pub nonfinite_total: u64,
+    /// Applied joint torques, `num_envs × 16`.
+    pub torques: Vec<f32>,
+}
+
+/// Per-environment state.
+#[derive(Debug)]
+struct Env {
+    world: World,
+    rng: EnvRng,
+    origin: Origin,
+    step: u32,
+    episode_steps: u32,
+    filtered: [f32; 16],
+    action: [f32; 16],
+    prev_action: [f32; 16],
+    delay: usize,
+    target_line: [[f32; 16]; 4],
+    applied: [f32; 16],
+    command: [f32; 3],
+    sampled_command: [f32; 3],
+    next_resample: u32,
+    sampler: CommandSampler,
+    profile: Option<CommandProfile>,
+    wrench: (Vector, Vector),
+    next_push: u32,
+    ideal_acc: [f32; 2],
+    lin_acc_w: Vector,
+    joint_acc: [f32; 16],
+    torques: [f32; 16],
+    term_sums: [f32; RewardTerm::ALL.len()],
+    // observation histories: policy (noisy) and critic (clean)
+    h_cmd: History,
+    h_ang: (History, History),
+    h_grav: (History, History),
+    h_jpos: (History, History),
+    h_jvel: (History, History),
+    h_acc: History,
+    h_ideal: History,
+    obs: Vec<f32>,
+    critic: Vec<f32>,
+    wm_target: [f32; 9],
+    reward: f32,
+    terminated: bool,
+    truncated: bool,
+    finished: Option<FinishedEpisode>,
+    nonfinite: bool,
+}
+
+/// `num_envs` Go2-W environments stepped in parallel.
+#[derive(Debug)]
+pub struct Go2wVecEnv {
+    cfg: EnvConfig,
+    model: RobotModel,
+    terrain: TerrainSetup,
+    physics: PhysicsConfig,
+    weights: Vec<(RewardTerm, f32)>,
+    envs: Vec<Env>,
+    obs: Vec<f32>,
+    critic: Vec<f32>,
+    reward: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    info: StepInfo,
+    alpha_leg: f32,
+    alpha_wheel: f32,
+    alpha_ideal: f32,
+    seed: u64,
+}
+
+/// The outputs of one vectorised step.
+#[derive(Debug)]
+pub struct StepOutput<'a> {
+    /// Rewards.
+    pub reward: &'a [f32],
+    /// Terminal flags.
+    pub terminated: &'a [bool],
+    /// Time-limit and out-of-bounds flags.
+    pub truncated: &'a [bool],
+    /// Policy observations after the step.
+    pub obs: &'a [f32],
+    /// Critic observations after the step.
+    pub critic_obs: &'a [f32],
+    /// Typed information.
+    pub info: &'a StepInfo,
+}
+
+fn env_seed(seed: u64, env: usize) -> u64 {
+    let mut z = seed ^ (env as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Go2wVecEnv {
+    /// Builds `num_envs` environments from the robot at `urdf`.
+    pub fn new(cfg: EnvConfig, model: RobotModel, num_envs: usize) -> Self {
+        let grid = match cfg.terrain {
+            TerrainChoice::Flat => TerrainGrid::flat(),
+            TerrainChoice::Stage1 => TerrainGrid::stage1(),
+            TerrainChoice::Rough => TerrainGrid::rough(),
+        };
+        let map = grid.build();
+        let ground = Ground::from_heightmap(&map);
+        let terrain = TerrainSetup { map, ground, grid };
+        let physics = PhysicsConfig {
+            dt: cfg.physics_dt,
+            solver_iterations: cfg.solver_iterations,
+            ..Default::default()
+        };
+        let dt = cfg.control_dt();
+        let weights = cfg.reward_weights();
+        let critic_dim = match cfg.task {
+            Task::Locomotion => CRITIC_OBS_LOCOMOTION,
+            Task::Transport => CRITIC_OBS_TRANSPORT,
+        };
+        let envs = (0..num_envs)
+            .map(|i| {
+                let cols = terrain.grid.columns.len();
+                let origin = Self::origin_for(&terrain, 0, i % cols);
+                let world = World::new(&model, &terrain.ground, &physics, Actuation::default(), origin.z + 0.5);
+                Env {
+                    world,
+                    rng: EnvRng::seed_from_u64(env_seed(0, i)),
+                    origin,
+                    step: 0,
+                    episode_steps: cfg.episode_steps(),
+                    filtered: [0.0; 16],
+                    action: [0.0; 16],
+                    prev_action: [0.0; 16],
+                    delay: 0,
+                    target_line: [[0.0; 16]; 4],
+                    applied: [0.0; 16],
+                    command: [0.0; 3],
+                    sampled_command: [0.0; 3],
+                    next_resample: 0,
+                    sampler: CommandSampler::for_task(cfg.task),
+                    profile: None,
+                    wrench: (Vector::ZERO, Vector::ZERO),
+                    next_push: u32::MAX,
+                    ideal_acc: [0.0; 2],
+                    lin_acc_w: Vector::ZERO,
+                    joint_acc: [0.0; 16],
+                    torques: [0.0; 16],
+                    term_sums: [0.0; RewardTerm::ALL.len()],
+                    h_cmd: History::new(3),
+                    h_ang: (History::new(3), History::new(3)),
+                    h_grav: (History::new(3), History::new(3)),
+                    h_jpos: (History::new(16), History::new(16)),
+                    h_jvel: (History::new(16), History::new(16)),
+                    h_acc: History::new(3),
+                    h_ideal: History::new(3),
+                    obs: vec![0.0; POLICY_OBS],
+                    critic: vec![0.0; critic_dim],
+                    wm_target: [0.0; 9],
+                    reward: 0.0,
+                    terminated: false,
+                    truncated: false,
+                    finished: None,
+                    nonfinite: false,
+                }
+            })
+            .collect();
+        let n = num_envs;
+        Self {
+            alpha_leg: lowpass_alpha(LEG_ALPHA_HZ, dt),
+            alpha_wheel: lowpass_alpha(WHEEL_ALPHA_HZ, dt),
+            alpha_ideal: lowpass_alpha(IDEAL_GRAVITY_HZ, dt),
+            obs: vec![0.0; n * POLICY_OBS],
+            critic: vec![0.0; n * critic_dim],
+            reward: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            info: StepInfo {
+                wm_target: vec![0.0; n * WM_TARGET],
+                finished: Vec::with_capacity(n),
+                torques: vec![0.0; n * 16],
+                ..Default::default()
+            },
+            cfg,
+            model,
+            terrain,
+            physics,
+            weights,
+            envs,
+            seed: 0,
+        }
+    }
+
+    fn origin_for(t: &TerrainSetup, row: usize, col: usize) -> Origin {
+        let (x, y) = t.grid.tile_centre(row, col);
+        let mut z = f32::MIN;
+        for i in 0..=20 {
+            for j in 0..=20 {
+                z = z.max(t.map.height_at(x - 1.0 + 0.1 * i as f32, y - 1.0 + 0.1 * j as f32));
+            }
+        }
+        Origin { row, col, x, y, z }
+    }
+
+    /// Environments.
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Critic observation width (452 or 488).
+    pub fn critic_dim(&self) -> usize {
+        self.critic.len() / self.envs.len().max(1)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// The shared terrain height map.
+    pub fn height_map(&self) -> &HeightMap {
+        &self.terrain.map
+    }
+
+    /// Reward weights in effect, by term.
+    pub fn reward_weights(&self) -> &[(RewardTerm, f32)] {
+        &self.weights
+    }
+
+    /// Replaces the command sampler of every environment with a scripted profile (`None`
+    /// restores sampling). Takes effect at the next reset.
+    pub fn set_command_profile(&mut self, profile: Option<CommandProfile>) {
+        for e in &mut self.envs {
+            e.profile = profile.clone();
+        }
+    }
+
+    /// Resets every environment from `seed`.
+    pub fn reset(&mut self, seed: u64) {
+        self.seed = seed;
+        let spread = self.cfg.random_initial_episode_length;
+        let (ctx, envs) = self.split();
+        envs.par_iter_mut().enumerate().for_each(|(i, e)| {
+            e.rng = EnvRng::seed_from_u64(env_seed(seed, i));
+            e.reset(&ctx);
+            if spread {
+                e.step = e.rng.random_range(0..e.episode_steps);
+            }
+            e.observe(&ctx, true);
+        });
+        self.gather();
+    }
+
+    /// The shared read-only context and the environments, borrowed apart.
+    fn split(&mut self) -> (Ctx<'_>, &mut Vec<Env>) {
+        let ctx = Ctx {
+            cfg: &self.cfg,
+            model: &self.model,
+            terrain: &self.terrain,
+            physics: &self.physics,
+            weights: &self.weights,
+            alpha_leg: self.alpha_leg,
+            alpha_wheel: self.alpha_wheel,
+            alpha_ideal: self.alpha_ideal,
+        };
+        (ctx, &mut self.envs)
+    }
+
+    /// Current `(policy, critic)` observations.
+    pub fn observations(&self) -> (&[f32], &[f32]) {
+        (&self.obs, &self.critic)
+    }
+
+    /// One control step for every environment with `actions` (`num_envs × 16`).
+    ///
+    /// # Panics
+    /// If `actions` has the wrong length.
+    pub fn step(&mut self, actions: &[f32]) -> StepOutput<'_> {
+        assert_eq!(actions.len(), self.envs.len() * ACTIONS, "step: actions shape");
+        let (ctx, envs) = self.split();
+        envs.par_iter_mut().zip(actions.par_chunks(ACTIONS)).for_each(|(e, a)| {
+            e.control_step(&ctx, a);
+        });
+        self.gather();
+        StepOutput {
+            reward: &self.reward,
+            terminated: &self.terminated,
+            truncated: &self.truncated,
+            obs: &self.obs,
+            critic_obs: &self.critic,
+            info: &self.info,
+        }
+    }
+
+    fn gather(&mut self) {
+        let cd = self.critic_dim();
+        self.info.finished.clear();
+        self.info.nonfinite_resets = 0;
+        for (i, e) in self.envs.iter_mut().enumerate() {
+            self.obs[i * POLICY_OBS..(i + 1) * POLICY_OBS].copy_from_slice(&e.obs);
+            self.critic[i * cd..(i + 1) * cd].copy_from_slice(&e.critic);
+            self.reward[i] = e.reward;
+            self.terminated[i] = e.terminated;
+            self.truncated[i] = e.truncated;
+            self.info.wm_target[i * 9..(i + 1) * 9].copy_from_slice(&e.wm_target);
+            self.info.torques[i * 16..(i + 1) * 16].copy_from_slice(&e.torques);
+            if let Some(mut f) = e.finished.take() {
+                f.env = i;
+                self.info.finished.push(f);
+            }
+            if e.nonfinite {
+                e.nonfinite = false;
+                self.info.nonfinite_resets += 1;
+            }
+        }
+        self.info.nonfinite_total += self.info.nonfinite_resets;
+    }
+
+    /// Base state of environment `i`: pose, COM linear and angular velocity (world frame).
+    pub fn base_state(&self, i: usize) -> (Pose, Vector, Vector) {
+        let w = &self.envs[i].world;
+        let (v, a) = w.base_velocity();
+        (w.base_pose(), v, a)
+    }
+
+    /// Joint positions and velocities of environment `i`.
+    pub fn joint_state(&self, i: usize) -> ([f32; 16], [f32; 16]) {
+        self.envs[i].world.joint_state()
+    }
+
+    /// World-frame base acceleration of environment `i` over the last physics step.
+    pub fn base_acceleration(&self, i: usize) -> Vector {
+        self.envs[i].lin_acc_w
+    }
+
+    /// Wheel contact forces of environment `i` (world frame, N).
+    pub fn wheel_forces(&self, i: usize) -> [Vector; 4] {
+        self.envs[i].world.wheel_contact_forces()
+    }
+
+    /// Current command of environment `i`.
+    pub fn command(&self, i: usize) -> [f32; 3] {
+        self.envs[i].command
+    }
+}
+
+/// Read-only context shared by all environments during a step.
+struct Ctx<'a> {
+    cfg: &'a EnvConfig,
+    model: &'a RobotModel,
+    terrain: &'a TerrainSetup,
+    physics: &'a PhysicsConfig,
+    weights: &'a [(RewardTerm, f32)],
+    alpha_leg: f32,
+    alpha_wheel: f32,
+    alpha_ideal: f32,
+}
+
+impl Env {
+    fn reset(&mut self, ctx: &Ctx) {
+        let r = &ctx.cfg.randomization;
+        let act = Actuation::default();
+        let rng = &mut self.rng;
+        let yaw = if r.reset_yaw {
+            rng.random_range(-std::f32::consts::PI..std::f32::consts::PI)
+        } else {
+            0.0
+        };
+        let pose = Pose::from_parts(
+            Vector::new(self.origin.x, self.origin.y, self.origin.z + 0.50),
+            Rotation::from_rotation_z(yaw),
+        );
+        let (lin, ang) = if r.reset_velocity {
+            let lin = Vector::new(
+                rng.random_range(-0.5..0.5),
+                rng.random_range(-0.15..0.15),
+                rng.random_range(-0.2..0.2),
+            );
+            let ang = if ctx.cfg.task == Task::Locomotion {
+                Vector::new(
+                    rng.random_range(-0.35..0.35),
+                    rng.random_range(-0.35..0.35),
+                    rng.random_range(-0.35..0.35),
+                )
+            } else {
+                Vector::ZERO
+            };
+            (lin, ang)
+        } else {
+            (Vector::ZERO, Vector::ZERO)
+        };
+        let mut q = act.q0;
+        if r.reset_joint_scale && ctx.cfg.task == Task::Locomotion {
+            for v in q.iter_mut().take(12) {
+                *v *= rng.random_range(0.95..1.05);
+            }
+        }
+        for k in 0..16 {
+            let g = |rng: &mut EnvRng| {
+                if r.actuator_gains {
+                    rng.random_range(0.8f32.ln()..1.2f32.ln()).exp()
+                } else {
+                    1.0
+                }
+            };
+            let base_kd = if k < 12 { act.leg_kd } else { act.wheel_kd };
+            self.world.kp[k] = act.leg_kp * g(rng);
+            self.world.kd[k] = base_kd * g(rng);
+        }
+        self.wrench = if r.external_wrench {
+            let mut u = || rng.random_range(-10.0f32..10.0);
+            (Vector::new(u(), u(), u()), Vector::new(u(), u(), u()))
+        } else {
+            (Vector::ZERO, Vector::ZERO)
+        };
+        self.delay = if r.actuator_delay { rng.random_range(0..4) } else { 0 };
+        let dt = ctx.cfg.control_dt();
+        self.next_push = if r.pushes {
+            (rng.random_range(6.0f32..10.0) / dt) as u32
+        } else {
+            u32::MAX
+        };
+        self.world.reset_state(pose, lin, ang, &q, &[0.0; 16]);
+        self.filtered = [0.0; 16];
+        self.action = [0.0; 16];
+        self.prev_action = [0.0; 16];
+        let mut initial = act.q0;
+        for t in &mut initial[12..] {
+            *t = 0.0;
+        }
+        self.target_line = [initial; 4];
+        self.applied = initial;
+        self.step = 0;
+        self.term_sums = [0.0; RewardTerm::ALL.len()];
+        self.sampled_command = self.sampler.sample(&mut self.rng);
+        self.next_resample = (self.sampler.interval(&mut self.rng) / dt) as u32;
+        self.command = self.current_command(dt);
+        self.lin_acc_w = Vector::ZERO;
+        self.joint_acc = [0.0; 16];
+        self.torques = [0.0; 16];
+    }
+
+    fn current_command(&self, dt: f32) -> [f32; 3] {
+        match &self.profile {
+            Some(p) => p.at(self.step as f32 * dt),
+            None if self.step < 50 => [0.0; 3],
+            None => self.sampled_command,
+        }
+    }
+
+    fn control_step(&mut self, ctx: &Ctx, raw: &[f32]) {
+        // 1. Action processing: raw → low-pass → targets.
+        self.prev_action = self.action;
+        for k in 0..16 {
+            self.action[k] = if raw[k].is_finite() { raw[k] } else { 0.0 };
+            let a = if k < 12 { ctx.alpha_leg } else { ctx.alpha_wheel };
+            self.filtered[k] = a * self.action[k] + (1.0 - a) * self.filtered[k];
+        }
+        let q0 = Actuation::default().q0;
+        let mut targets = [0.0f32; 16];
+        for k in 0..12 {
+            targets[k] = q0[k] + 0.25 * self.filtered[k];
+        }
+        for k in 12..16 {
+            targets[k] = 10.0 * self.filtered[k];
+        }
+        // 2. Physics substeps through the delay line.
+        let (force_b, torque_b) = self.wrench;
+        let mut v_before = Vector::ZERO;
+        let mut qd_before = [0.0f32; 16];
+        for s in 0..ctx.cfg.decimation {
+            self.target_line.rotate_right(1);
+            self.target_line[0] = targets;
+            self.applied = self.target_line[self.delay];
+            self.world.set_targets(&self.applied);
+            let rot = self.world.base_pose().rotation;
+            self.world.set_base_wrench(rot * force_b, rot * torque_b);
+            if s + 1 == ctx.cfg.decimation {
+                v_before = self.world.base_velocity().0;
+                qd_before = self.world.joint_state().1;
+            }
+            self.world.step();
+        }
+        if !self.world.is_finite() {
+            self.recover(ctx);
+            return;
+        }
+        let h = ctx.cfg.physics_dt;
+        let (v_after, _) = self.world.base_velocity();
+        self.lin_acc_w = (v_after - v_before) / h;
+        let (q, qd) = self.world.joint_state();
+        for k in 0..16 {
+            self.joint_acc[k] = (qd[k] - qd_before[k]) / h;
+        }
+        self.torques = self.world.motor_torques(&self.applied, &q, &qd);
+        self.step += 1;
+
+        // 3. Terminations.
+        let mut contacts = [0.0f32; 13];
+        self.world.body_contact_forces(&mut contacts);
+        let pose = self.world.base_pose();
+        let map = &ctx.terrain.map;
+        let (sx, sy) = map.size();
+        let (cx, cy) = (map.x0 + sx / 2.0, map.y0 + sy / 2.0);
+        let out_of_bounds =
+            (pose.translation.x - cx).abs() > sx / 2.0 - 3.0 || (pose.translation.y - cy).abs() > sy / 2.0 - 3.0;
+        let time_out = self.step >= self.episode_steps;
+        let fell = ctx.cfg.task == Task::Locomotion && (contacts[0] > 1.0 || (0..4).any(|l| contacts[1 + 3 * l] > 1.0));
+        self.terminated = fell;
+        self.truncated = !fell && (time_out || out_of_bounds);
+
+        // 4. Rewards.
+        let inputs = self.reward_inputs(ctx, &q, &contacts);
+        let dt = ctx.cfg.control_dt();
+        let mut total = 0.0f32;
+        for (i, &(term, w)) in ctx.weights.iter().enumerate() {
+            if w == 0.0 {
+                continue;
+            }
+            let r = term.value(&inputs) * w * dt;
+            self.term_sums[i] += r;
+            total += r;
+        }
+        self.reward = total;
+
+        // 5. Reset finished environments (curricula first).
+        if self.terminated || self.truncated {
+            self.finish_episode(ctx);
+            self.reset(ctx);
+            self.observe(ctx, true);
+            return;
+        }
+        // 6. Commands and pushes.
+        if self.step >= self.next_resample && self.profile.is_none() {
+            self.sampled_command = self.sampler.sample(&mut self.rng);
+            self.next_resample = self.step + (self.sampler.interval(&mut self.rng) / dt) as u32;
+        }
+        self.command = self.current_command(dt);
+        if self.step >= self.next_push {
+            let dv = Vector::new(self.rng.random_range(-0.5..0.5), self.rng.random_range(-0.3..0.3), 0.0);
+            self.world.add_base_velocity(dv);
+            self.next_push = self.step + (self.rng.random_range(6.0f32..10.0) / dt) as u32;
+        }
+        // 7. Observations.
+        self.observe(ctx, false);
+    }
+
+    fn finish_episode(&mut self, ctx: &Ctx) {
+        let mut sums = self.term_sums;
+        // The episode sums are per *full* episode length in the curriculum rule.
+        let tracking = [
+            RewardTerm::TrackLinVelX,
+            RewardTerm::TrackLinVelY,
+            RewardTerm::TrackAngVelZ,
+        ];
+        let mut ep = [0.0f32; 3];
+        let mut w = [0.0f32; 3];
+        for (a, t) in tracking.iter().enumerate() {
+            let i = RewardTerm::ALL.iter().position(|x| x == t).unwrap();
+            ep[a] = sums[i];
+            w[a] = ctx.weights[i].1;
+        }
+        if self.profile.is_none() {
+            self.sampler.update_curriculum(ep, w, ctx.cfg.episode_s);
+            self.update_terrain_level(ctx);
+        }
+        for s in &mut sums {
+            *s = sanitize(*s, 1e9);
+        }
+        self.finished = Some(FinishedEpisode {
+            env: 0,
+            length: self.step,
+            term_sums: sums,
+        });
+    }
+
+    fn update_terrain_level(&mut self, ctx: &Ctx) {
+        let grid = &ctx.terrain.grid;
+        if grid.rows <= 1 {
+            return;
+        }
+        let p = self.world.base_pose().translation;
+        let dist = ((p.x - self.origin.x).powi(2) + (p.y - self.origin.y).powi(2)).sqrt();
+        let cmd = (self.sampled_command[0].powi(2) + self.sampled_command[1].powi(2)).sqrt();
+        let mut row = self.origin.row as i64;
+        if dist > grid.tile / 2.0 {
+            row += 1;
+        } else if dist < 0.5 * cmd * ctx.cfg.episode_s {
+            row -= 1;
+        }
+        let row = if row >= grid.rows as i64 {
+            self.rng.random_range(0..grid.rows)
+        } else {
+            row.max(0) as usize
+        };
+        if row != self.origin.row {
+            self.origin = Go2wVecEnv::origin_for(ctx.terrain, row, self.origin.col);
+        }
+    }
+
+    /// A non-finite state: rebuild this environment's world and start a new episode.
+    fn recover(&mut self, ctx: &Ctx) {
+        self.world = World::new(
+            ctx.model,
+            &ctx.terrain.ground,
+            ctx.physics,
+            Actuation::default(),
+            self.origin.z + 0.5,
+        );
+        self.nonfinite = true;
+        self.terminated = false;
+        self.truncated = true;
+        self.reward = 0.0;
+        self.finished = None;
+        self.reset(ctx);
+        self.observe(ctx, true);
+    }
+
+    fn reward_inputs(&self, ctx: &Ctx, q: &[f32; 16], contacts: &[f32; 13]) -> RewardInputs {
+        let pose = self.world.base_pose();
+        let rot = pose.rotation;
+        let (v, w) = self.world.base_velocity();
+        let q0 = Actuation::default().q0;
+        let map = &ctx.terrain.map;
+        let mut terrain = 0.0;
+        for i in -1..=1 {
+            for j in -1..=1 {
+                let h = map.height_at(
+                    pose.translation.x + 0.05 * i as f32,
+                    pose.translation.y + 0.05 * j as f32,
+                );
+                terrain += h.clamp(-0.5, 0.5) / 9.0;
+            }
+        }
+        RewardInputs {
+            command: self.command,
+            lin_vel_b: rotate_inv(rot, v),
+            ang_vel_b: rotate_inv(rot, w),
+            gravity_b: rotate_inv(rot, Vector::new(0.0, 0.0, -1.0)),
+            ideal_gravity_b: self.ideal_gravity_b(),
+            lin_acc_b: rotate_inv(rot, self.lin_acc_w),
+            torques: self.torques,
+            joint_acc: self.joint_acc,
+            joint_pos_rel: std::array::from_fn(|k| q[k] - q0[k]),
+            action: self.action,
+            prev_action: self.prev_action,
+            base_height_above_terrain: pose.translation.z - terrain,
+            body_contact: *contacts,
+        }
+    }
+
+    /// The ideal projected gravity in the base frame from the filtered horizontal
+    /// acceleration (reference §6: 0.1 m/s² dead band, gain 1.5).
+    fn ideal_gravity_b(&self) -> [f32; 3] {
+        let db = |a: f32| if a.abs() < 0.1 { 0.0 } else { 1.5 * a };
+        let (ax, ay) = (db(self.ideal_acc[0]), db(self.ideal_acc[1]));
+        let g = Vector::new(-ax, -ay, -G).normalize();
+        rotate_inv(self.world.base_pose().rotation, g)
+    }
+
+    fn observe(&mut self, ctx: &Ctx, fresh: bool) {
+        let pose = self.world.base_pose();
+        let rot = pose.rotation;
+        let (v, w) = self.world.base_velocity();
+        let (q, qd) = self.world.joint_state();
+        let q0 = Actuation::default().q0;
+        // ideal-gravity filter: reset to the raw value at episode start (docs/decisions.md)
+        let a = ctx.alpha_ideal;
+        if fresh {
+            self.ideal_acc = [self.lin_acc_w.x, self.lin_acc_w.y];
+        } else {
+            self.ideal_acc[0] = a * self.lin_acc_w.x + (1.0 - a) * self.ideal_acc[0];
+            self.ideal_acc[1] = a * self.lin_acc_w.y + (1.0 - a) * self.ideal_acc[1];
+        }
+        let noise = ctx.cfg.randomization.observation_noise;
+        let rng = &mut self.rng;
+        let mut noisy = |x: f32, n: f32, clip: f32, scale: f32| -> (f32, f32) {
+            let clean = sanitize(x, clip);
+            let e = if noise && n > 0.0 { rng.random_range(-n..n) } else { 0.0 };
+            (clean * scale, (clean + e) * scale)
+        };
+        let ang = rotate_inv(rot, w);
+        let grav = rotate_inv(rot, Vector::new(0.0, 0.0, -1.0));
+        let mut f3 = ([0.0f32; 3], [0.0f32; 3]);
+        let cmd: [f32; 3] = std::array::from_fn(|k| sanitize(self.command[k], 10.0));
+        self.h_cmd.push(&cmd, fresh);
+        for k in 0..3 {
+            (f3.0[k], f3.1[k]) = noisy(ang[k], 0.2, 100.0, 0.25);
+        }
+        self.h_ang.0.push(&f3.1, fresh);
+        self.h_ang.1.push(&f3.0, fresh);
+        for k in 0..3 {
+            (f3.0[k], f3.1[k]) = noisy(grav[k], 0.05, 1.0, 1.0);
+        }
+        self.h_grav.0.push(&f3.1, fresh);
+        self.h_grav.1.push(&f3.0, fresh);
+        let mut f16 = ([0.0f32; 16], [0.0f32; 16]);
+        for k in 0..16 {
+            let rel = if k < 12 { q[k] - q0[k] } else { 0.0 };
+            (f16.0[k], f16.1[k]) = noisy(rel, 0.01, 10.0, 1.0);
+        }
+        self.h_jpos.0.push(&f16.1, fresh);
+        self.h_jpos.1.push(&f16.0, fresh);
+        for k in 0..16 {
+            (f16.0[k], f16.1[k]) = noisy(qd[k], 1.5, 1000.0, 0.05);
+        }
+        self.h_jvel.0.push(&f16.1, fresh);
+        self.h_jvel.1.push(&f16.0, fresh);
+        let last: [f32; 16] = std::array::from_fn(|k| sanitize(self.action[k], 100.0));
+
+        let mut at = 0;
+        let put = |dst: &mut Vec<f32>, src: &[f32], at: &mut usize| {
+            dst[*at..*at + src.len()].copy_from_slice(src);
+            *at += src.len();
+        };
+        put(&mut self.obs, &self.h_cmd.data, &mut at);
+        put(&mut self.obs, &self.h_ang.0.data, &mut at);
+        put(&mut self.obs, &self.h_grav.0.data, &mut at);
+        put(&mut self.obs, &self.h_jpos.0.data, &mut at);
+        put(&mut self.obs, &self.h_jvel.0.data, &mut at);
+        put(&mut self.obs, &last, &mut at);
+        debug_assert_eq!(at, POLICY_OBS);
+
+        let mut at = 0;
+        put(&mut self.critic, &self.h_cmd.data, &mut at);
+        put(&mut self.critic, &self.h_ang.1.data, &mut at);
+        put(&mut self.critic, &self.h_grav.1.data, &mut at);
+        put(&mut self.critic, &self.h_jpos.1.data, &mut at);
+        put(&mut self.critic, &self.h_jvel.1.data, &mut at);
+        put(&mut self.critic, &last, &mut at);
+        let lin = rotate_inv(rot, v);
+        let lin: [f32; 3] = std::array::from_fn(|k| sanitize(lin[k], 100.0) * 2.0);
+        put(&mut self.critic, &lin, &mut at);
+        // height scan: 17 × 11 points, 1.6 m × 1.0 m, yaw-aligned, hits clamped to ±0.2 m
+        let (yaw_s, yaw_c) = {
+            let fwd = rot * Vector::X;
+            let yaw = fwd.y.atan2(fwd.x);
+            yaw.sin_cos()
+        };
+        let map = &ctx.terrain.map;
+        for ix in 0..17 {
+            for iy in 0..11 {
+                let (dx, dy) = (-0.8 + 0.1 * ix as f32, -0.5 + 0.1 * iy as f32);
+                let x = pose.translation.x + yaw_c * dx - yaw_s * dy;
+                let y = pose.translation.y + yaw_s * dx + yaw_c * dy;
+                let hit = map.height_at(x, y).clamp(-0.2, 0.2);
+                self.critic[at] = sanitize(pose.translation.z - hit - 0.4, 1.0);
+                at += 1;
+            }
+        }
+        if ctx.cfg.task == Task::Transport {
+            let acc = rotate_inv(rot, self.lin_acc_w);
+            let acc: [f32; 3] = std::array::from_fn(|k| sanitize(acc[k], 1000.0) * 0.25);
+            self.h_acc.push(&acc, fresh);
+            let ideal = self.ideal_gravity_b();
+            let ideal: [f32; 3] = std::array::from_fn(|k| sanitize(ideal[k], 1.0));
+            self.h_ideal.push(&ideal, fresh);
+            put(&mut self.critic, &self.h_acc.data, &mut at);
+            put(&mut self.critic, &self.h_ideal.data, &mut at);
+        }
+        debug_assert_eq!(at, self.critic.len());
+
+        // world-model target: ω_b × 0.25, a_w × 0.25, g_b
+        let acc_w = self.lin_acc_w;
+        self.wm_target = [
+            sanitize(ang[0], 100.0) * 0.25,
+            sanitize(ang[1], 100.0) * 0.25,
+            sanitize(ang[2], 100.0) * 0.25,
+            sanitize(acc_w.x, 1000.0) * 0.25,
+            sanitize(acc_w.y, 1000.0) * 0.25,
+            sanitize(acc_w.z, 1000.0) * 0.25,
+            grav[0],
+            grav[1],
+            grav[2],
+        ];
+    }
+}

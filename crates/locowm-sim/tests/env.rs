@@ -1,0 +1,170 @@
+//! The vectorised environment: shapes, standing, determinism across runs and thread counts,
+//! robustness to bad actions, and config validation.
+
+use locowm_sim::{
+    CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, EnvConfig, Go2wVecEnv, POLICY_OBS, Randomization, RobotModel, Task,
+    TerrainChoice, default_urdf,
+};
+use rand::{Rng, SeedableRng};
+
+fn model() -> RobotModel {
+    RobotModel::load(&default_urdf()).unwrap()
+}
+
+fn quiet(task: Task, terrain: TerrainChoice) -> EnvConfig {
+    EnvConfig {
+        task,
+        terrain,
+        randomization: Randomization::none(),
+        random_initial_episode_length: false,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn observation_sizes_follow_the_reference() {
+    let mut e = Go2wVecEnv::new(quiet(Task::Locomotion, TerrainChoice::Flat), model(), 2);
+    e.reset(0);
+    assert_eq!(e.observations().0.len(), 2 * POLICY_OBS);
+    assert_eq!(e.observations().1.len(), 2 * CRITIC_OBS_LOCOMOTION);
+    let mut t = Go2wVecEnv::new(quiet(Task::Transport, TerrainChoice::Flat), model(), 1);
+    t.reset(0);
+    assert_eq!(t.observations().1.len(), CRITIC_OBS_TRANSPORT);
+    assert_eq!(POLICY_OBS, 262);
+}
+
+#[test]
+fn zero_actions_stand_still_on_flat_ground() {
+    let mut e = Go2wVecEnv::new(quiet(Task::Locomotion, TerrainChoice::Flat), model(), 1);
+    e.reset(1);
+    let zeros = vec![0.0f32; 16];
+    let mut any_done = false;
+    for _ in 0..150 {
+        let out = e.step(&zeros);
+        assert!(out.reward[0].is_finite());
+        any_done |= out.terminated[0] || out.truncated[0];
+    }
+    assert!(!any_done, "standing robot must not terminate");
+    let (pose, v, _) = e.base_state(0);
+    assert!(
+        (0.37..0.40).contains(&pose.translation.z),
+        "height {}",
+        pose.translation.z
+    );
+    assert!(v.length() < 0.05);
+    // projected gravity (newest frame of term 3) is straight down; no noise in this config
+    let obs = e.observations().0;
+    let g = &obs[18 + 18 + 15..18 + 18 + 18];
+    assert!((g[2] + 1.0).abs() < 1e-3 && g[0].abs() < 0.02, "{g:?}");
+    // wm target: projected gravity last
+    let wm = &e.step(&zeros).info.wm_target[..9];
+    assert!((wm[8] + 1.0).abs() < 1e-3);
+}
+
+#[test]
+fn a_reset_fills_every_history_frame() {
+    let mut e = Go2wVecEnv::new(quiet(Task::Locomotion, TerrainChoice::Flat), model(), 1);
+    e.reset(2);
+    let obs = e.observations().0;
+    let jpos = &obs[54..54 + 96];
+    for f in 1..6 {
+        assert_eq!(&jpos[..16], &jpos[16 * f..16 * (f + 1)]);
+    }
+}
+
+fn rollout(threads: usize, seed: u64) -> Vec<u32> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let cfg = EnvConfig {
+            terrain: TerrainChoice::Stage1,
+            ..Default::default()
+        };
+        let mut e = Go2wVecEnv::new(cfg, model(), 6);
+        e.reset(seed);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let mut bits = Vec::new();
+        for _ in 0..40 {
+            let a: Vec<f32> = (0..96).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+            let out = e.step(&a);
+            bits.extend(out.obs.iter().step_by(7).map(|v| v.to_bits()));
+            bits.extend(out.reward.iter().map(|v| v.to_bits()));
+        }
+        bits
+    })
+}
+
+#[test]
+fn bit_identical_across_runs_and_thread_counts() {
+    let a = rollout(1, 5);
+    assert_eq!(a, rollout(1, 5), "same seed, same thread count");
+    assert_eq!(a, rollout(2, 5), "1 vs 2 threads");
+    assert_ne!(a, rollout(1, 6), "another seed differs");
+}
+
+#[test]
+fn non_finite_and_huge_actions_do_not_panic() {
+    let mut e = Go2wVecEnv::new(
+        EnvConfig {
+            terrain: TerrainChoice::Flat,
+            ..Default::default()
+        },
+        model(),
+        2,
+    );
+    e.reset(3);
+    let mut a = vec![f32::NAN; 32];
+    a[16..].fill(1e30);
+    for _ in 0..50 {
+        let out = e.step(&a);
+        assert!(out.obs.iter().all(|v| v.is_finite()));
+        assert!(out.reward.iter().all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn config_errors_name_the_field() {
+    let e = EnvConfig::from_toml_str("[rewards]\ntrack_lin_vel = 1.0\n", "stage1.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("stage1.toml") && e.contains("rewards.track_lin_vel"), "{e}");
+    let e = EnvConfig::from_toml_str("episode_secs = 3\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("episode_secs"), "{e}");
+    let e = EnvConfig::from_toml_str("decimation = 0\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("decimation"), "{e}");
+    let e = EnvConfig::from_toml_str("[randomization]\npush = true\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("push"), "{e}");
+    let c = EnvConfig::from_toml_str("task = \"transport\"\n[rewards]\ntrack_gravity_exp = 2.0\n", "x.toml").unwrap();
+    let w = c.reward_weights();
+    assert!(w.iter().any(|(t, v)| t.name() == "track_gravity_exp" && *v == 2.0));
+    assert!(
+        w.iter().any(|(t, v)| t.name() == "base_height_l2" && *v == 0.0),
+        "transport drops base height"
+    );
+}
+
+/// 10⁵ random-action control steps over the stage-1 grid (flat, Perlin, random) with full
+/// randomisation: no non-finite state reaches an observation. Slow: LOCOWM_SLOW_TESTS=1.
+#[test]
+fn long_random_rollout_stays_finite() {
+    if std::env::var("LOCOWM_SLOW_TESTS").as_deref() != Ok("1") {
+        eprintln!("skipped: set LOCOWM_SLOW_TESTS=1");
+        return;
+    }
+    let mut e = Go2wVecEnv::new(EnvConfig::default(), model(), 20);
+    e.reset(9);
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+    let mut resets = 0;
+    for _ in 0..5000 {
+        let a: Vec<f32> = (0..320).map(|_| rng.random_range(-3.0f32..3.0)).collect();
+        let out = e.step(&a);
+        assert!(out.obs.iter().chain(out.critic_obs).all(|v| v.is_finite()));
+        resets += out.info.nonfinite_resets;
+    }
+    assert_eq!(resets, 0, "non-finite states were reset");
+}
