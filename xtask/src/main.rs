@@ -6,6 +6,11 @@
 mod bench;
 mod ci;
 
+/// rapier allocates inside every physics substep; mimalloc's per-thread heaps keep that
+/// from serialising the parallel environments.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use anyhow::{Result, bail};
 
 const HELP: &str = "\

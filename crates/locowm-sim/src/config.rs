@@ -106,6 +106,10 @@ pub struct EnvConfig {
     pub decimation: usize,
     /// rapier substeps per physics step.
     pub solver_iterations: usize,
+    /// Wheel collision shape.
+    pub wheel_shape: crate::WheelShape,
+    /// Speculative-contact margin, m (see `PhysicsConfig::prediction_distance`).
+    pub prediction_distance: f32,
     /// Episode length, s.
     pub episode_s: f32,
     /// Randomisation switches.
@@ -126,6 +130,8 @@ impl Default for EnvConfig {
             physics_dt: 0.005,
             decimation: 4,
             solver_iterations: 1,
+            wheel_shape: crate::WheelShape::Cylinder,
+            prediction_distance: 0.005,
             episode_s: 20.0,
             randomization: Randomization::default(),
             rewards: BTreeMap::new(),
@@ -186,6 +192,9 @@ impl EnvConfig {
         }
         if self.solver_iterations == 0 {
             return bad("solver_iterations", "must be at least 1");
+        }
+        if !(self.prediction_distance > 0.0 && self.prediction_distance < 0.1) {
+            return bad("prediction_distance", "must be in (0, 0.1) m");
         }
         if !(self.episode_s > 0.0) {
             return bad("episode_s", "must be positive");

@@ -225,6 +225,8 @@ impl Go2wVecEnv {
         let physics = PhysicsConfig {
             dt: cfg.physics_dt,
             solver_iterations: cfg.solver_iterations,
+            wheel_shape: cfg.wheel_shape,
+            prediction_distance: cfg.prediction_distance,
             ..Default::default()
         };
         let dt = cfg.control_dt();

@@ -22,7 +22,7 @@ pub use env::{
     ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY, POLICY_OBS,
     SCAN_POINTS, StepInfo, StepOutput, WM_TARGET, lowpass_alpha,
 };
-pub use world::{Actuation, Ground, PhysicsConfig, RobotModel, World};
+pub use world::{Actuation, Ground, PhysicsConfig, RobotModel, WheelShape, World};
 
 /// The 16 actuated joints in the order used by actions, joint observations and torques:
 /// the 12 leg joints leg-major (FR, FL, RR, RL; hip, thigh, calf), then the 4 wheels in the

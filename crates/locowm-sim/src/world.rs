@@ -51,6 +51,24 @@ pub struct PhysicsConfig {
     pub gravity: f32,
     /// Ground friction coefficient (combined with the robot's by multiplication).
     pub ground_friction: f32,
+    /// Collision shape of the wheels.
+    pub wheel_shape: WheelShape,
+    /// rapier's speculative-contact margin, m. rapier's default 0.02 makes every collider
+    /// near the ground test many height-field triangles; 0.005 (one physics step at 1 m/s)
+    /// is 1.4× faster on rough ground and keeps the physics tests passing, 0.002 does not.
+    pub prediction_distance: f32,
+}
+
+/// How wheels collide. The URDF says cylinder (r 0.086 m, width 0.045 m); a ball of the
+/// same radius touches flat and gently curved ground at the same point and is several times
+/// cheaper against height-field triangles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WheelShape {
+    /// The URDF cylinder.
+    Cylinder,
+    /// A ball of the wheel's radius.
+    Ball,
 }
 
 impl Default for PhysicsConfig {
@@ -60,6 +78,8 @@ impl Default for PhysicsConfig {
             solver_iterations: 1,
             gravity: 9.81,
             ground_friction: 1.0,
+            wheel_shape: WheelShape::Cylinder,
+            prediction_distance: 0.005,
         }
     }
 }
@@ -224,6 +244,13 @@ impl World {
             let link = name.trim_end_matches("_joint");
             let li = link_names.iter().position(|n| n == link).expect("wheel link");
             wheel_colliders[k] = handles.links[li].colliders[0].handle;
+            if physics.wheel_shape == WheelShape::Ball {
+                let r = colliders[wheel_colliders[k]]
+                    .shape()
+                    .as_cylinder()
+                    .map_or(0.086, |c| c.radius);
+                colliders[wheel_colliders[k]].set_shape(SharedShape::ball(r));
+            }
         }
         let mut body_colliders = Vec::new();
         for (li, name) in link_names.iter().enumerate() {
@@ -253,6 +280,7 @@ impl World {
         };
         params.num_solver_iterations = physics.solver_iterations;
         params.max_ccd_substeps = 0;
+        params.normalized_prediction_distance = physics.prediction_distance;
         let mut w = Self {
             pipeline: PhysicsPipeline::new(),
             params,

@@ -100,3 +100,37 @@ fn drives_at_omega_times_r() {
     assert!(v.y.abs() < 0.05, "lateral drift {}", v.y);
     assert!(pitch.abs() < 0.05, "pitch {pitch}");
 }
+
+/// A 100 N lateral push on the base for 0.1 s, standing at the default pose: the robot stays
+/// upright and returns to its stance height.
+#[test]
+fn recovers_from_a_lateral_push() {
+    let mut w = standing_world();
+    settle(&mut w, 1.5);
+    let z_stance = w.base_pose().translation.z;
+    let mut worst_roll = 0.0f32;
+    let mut peak_vy = 0.0f32;
+    for i in 0..600 {
+        let f = if i < 20 {
+            Vector::new(0.0, 100.0, 0.0)
+        } else {
+            Vector::ZERO
+        };
+        w.set_base_wrench(f, Vector::ZERO);
+        w.step();
+        worst_roll = worst_roll.max(pitch_roll(&w).1.abs());
+        peak_vy = peak_vy.max(w.base_velocity().0.y);
+    }
+    // the push is felt: 10 N·s on 19.8 kg is up to 0.5 m/s
+    assert!(peak_vy > 0.2, "push had no effect: peak lateral speed {peak_vy}");
+    let (pitch, roll) = pitch_roll(&w);
+    let z = w.base_pose().translation.z;
+    assert!(worst_roll < 0.5, "rolled {worst_roll} rad during the push");
+    assert!(
+        roll.abs() < 0.05 && pitch.abs() < 0.05,
+        "not level after 3 s: pitch {pitch} roll {roll}"
+    );
+    assert!((z - z_stance).abs() < 0.01, "height {z} vs stance {z_stance}");
+    let (v, _) = w.base_velocity();
+    assert!(v.length() < 0.1, "still moving at {v:?}");
+}
