@@ -5,6 +5,7 @@
 
 mod bench;
 mod ci;
+mod train;
 
 /// rapier allocates inside every physics substep; mimalloc's per-thread heaps keep that
 /// from serialising the parallel environments.
@@ -28,6 +29,10 @@ commands:
   bench ppo [--json] [--seeds N] [--steps N]
                       PPO on Pendulum-v1: deterministic 50-episode return after 200k steps
                       for seeds 0..3, and wall time
+  train-stage1 [--config configs/stage1-<profile>.toml] [--out runs/<name>] [--resume]
+             [--iterations N]
+                      PPO base policy on the Go2-W simulator (the world model is not trained
+                      yet); run directory with config, git revision, CSV log, checkpoints
   help                this text
 ";
 
@@ -50,6 +55,10 @@ fn run() -> Result<()> {
         "bench" => {
             release_or_reexec(&args)?;
             bench::run(rest)
+        }
+        "train-stage1" => {
+            release_or_reexec(&args)?;
+            train::run(rest)
         }
         "help" | "--help" | "-h" => {
             print!("{HELP}");
