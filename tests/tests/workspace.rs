@@ -83,3 +83,17 @@ fn a_crate_without_a_rule_fails() {
     m.insert("locowm-new".into(), t);
     assert!(check(&m).iter().any(|e| e.contains("locowm-new")));
 }
+
+/// Another crate can use the world model with locowm-wm as its only locowm dependency.
+#[test]
+fn the_world_model_consumer_depends_on_locowm_wm_alone() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let text = std::fs::read_to_string(root.join("examples/wm-consumer/Cargo.toml")).unwrap();
+    let t: toml::Table = text.parse().unwrap();
+    let deps = locowm_tests::layering::dependencies(&t);
+    assert_eq!(
+        deps,
+        vec!["locowm-wm".to_string()],
+        "wm-consumer must depend on locowm-wm only"
+    );
+}

@@ -31,8 +31,9 @@ commands:
                       for seeds 0..3, and wall time
   train-stage1 [--config configs/stage1-<profile>.toml] [--out runs/<name>] [--resume]
              [--iterations N]
-                      PPO base policy on the Go2-W simulator (the world model is not trained
-                      yet); run directory with config, git revision, CSV log, checkpoints
+                      Stage 1: PPO base policy on the Go2-W simulator, with the world model
+                      (H = 5) and the Recon model trained on the same rollouts; run directory
+                      with config, git revision, CSV log, checkpoints and a sha256 manifest
   help                this text
 ";
 

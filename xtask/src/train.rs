@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use locowm_eval::sim_env::SimEnv;
 use locowm_nn::{DiagGaussian, MlpConfig, Rng, SeedableRng, atomic_write};
-use locowm_ppo::{MlpActorCritic, OnPolicyRunner, PpoConfig};
+use locowm_ppo::{MlpActorCritic, OnPolicyRunner, PpoConfig, mix_seed};
 use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, default_urdf};
+use locowm_wm::{SubstatePredictor, WorldModel, WorldModelTrainer, r_squared_pooled, recon_targets, rollout_targets};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -135,16 +136,27 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         &mut rng,
     );
     let mut runner = OnPolicyRunner::new(env, ac, profile.ppo.clone(), profile.run.seed);
+    // The world model (H = 5) and the Recon model (H = 1) learn from the same rollouts with
+    // their own optimisers; they only read the stored numbers, so no gradient reaches PPO.
+    let seed = profile.run.seed;
+    let mut wm = WorldModelTrainer::new(WorldModel::init(262, 16, &[512, 256, 128], 5, seed ^ 0x3A));
+    let mut recon = WorldModelTrainer::new(WorldModel::init(262, 16, &[512, 256, 128], 1, seed ^ 0x3B));
+    let (wm_path, recon_path) = (out.join("world_model.safetensors"), out.join("recon_model.safetensors"));
     if resume {
         runner.resume(&ckpt)?;
+        wm.load(&wm_path)?;
+        recon.load(&recon_path)?;
         eprintln!("resumed {} at iteration {}", ckpt.display(), runner.iteration);
     }
+    let (n, steps) = (profile.run.num_envs, profile.ppo.steps_per_env);
+    let mut recorded = vec![0.0f32; steps * n * 9];
+    let mut pred: Vec<f32> = Vec::new();
     let csv_path = out.join("log.csv");
     let mut csv = std::fs::OpenOptions::new().create(true).append(true).open(&csv_path)?;
     if csv.metadata()?.len() == 0 {
         writeln!(
             csv,
-            "iteration,env_steps,mean_return,mean_length,episodes,value_loss,surrogate,entropy,kl,learning_rate,action_std,collect_s,learn_s,samples_per_s,nonfinite_resets"
+            "iteration,env_steps,mean_return,mean_length,episodes,value_loss,surrogate,entropy,kl,learning_rate,action_std,collect_s,learn_s,samples_per_s,nonfinite_resets,wm_loss,recon_loss,wm_r2_gravity_h5,recon_r2_gravity,wm_s"
         )?;
     }
     let bar = indicatif::ProgressBar::new(profile.run.iterations);
@@ -153,11 +165,29 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     )?);
     bar.set_position(runner.iteration);
     while runner.iteration < profile.run.iterations {
-        let log = runner.iterate();
+        let log = runner.iterate_with(|t, info| {
+            recorded[t * n * 9..(t + 1) * n * 9].copy_from_slice(&info.wm_target);
+        });
+        let t_wm = std::time::Instant::now();
+        let st = &runner.storage;
+        let batch = st.batch();
+        let targets = rollout_targets(&recorded, &st.dones, n, 5);
+        let recon_t = recon_targets(&recorded, n);
+        // R² on this rollout before training on it: data the models have not seen.
+        pred.resize(batch * 45, 0.0);
+        wm.model.predict(&st.obs, &st.actions, batch, &mut pred);
+        let r2_wm = r_squared_pooled(&pred, &targets, 4..5, 6..9);
+        pred.resize(batch * 9, 0.0);
+        recon.model.predict(&st.obs, &st.actions, batch, &mut pred);
+        let r2_recon = r_squared_pooled(&pred, &recon_t, 0..1, 6..9);
+        let mut wrng = Rng::seed_from_u64(mix_seed(seed ^ 0x77, runner.iteration));
+        let wm_loss = wm.train(&st.obs, &st.actions, &targets, 5, 4, &mut wrng);
+        let recon_loss = recon.train(&st.obs, &st.actions, &recon_t, 5, 4, &mut wrng);
+        let wm_s = t_wm.elapsed().as_secs_f32();
         let u = &log.update;
         writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             log.iteration,
             log.env_steps,
             log.mean_return,
@@ -172,7 +202,12 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             log.collect_s,
             log.learn_s,
             log.samples_per_s,
-            log.nonfinite_resets
+            log.nonfinite_resets,
+            wm_loss,
+            recon_loss,
+            r2_wm,
+            r2_recon,
+            wm_s
         )?;
         bar.set_position(runner.iteration);
         bar.set_message(format!(
@@ -183,12 +218,18 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             csv.flush()?;
             runner.save(&ckpt)?;
             runner.ac.actor.save(&out.join("actor.safetensors"))?;
+            wm.save(&wm_path)?;
+            recon.save(&recon_path)?;
             let mut files = serde_json::Map::new();
             for f in [
                 "checkpoint.safetensors",
                 "checkpoint.env",
                 "checkpoint.episodes.json",
                 "actor.safetensors",
+                "world_model.safetensors",
+                "world_model.adam.safetensors",
+                "recon_model.safetensors",
+                "recon_model.adam.safetensors",
             ] {
                 files.insert(f.into(), sha256_hex(&std::fs::read(out.join(f))?).into());
             }
@@ -208,7 +249,8 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
                 }
             };
             say(format!(
-                "iteration {}: mean return {:.3}, length {:.0}",
+                "iteration {}: mean return {:.3}, length {:.0}; world model loss {wm_loss:.5}, held-out R² of \
+                 5-step gravity {r2_wm:.3}; Recon R² {r2_recon:.3}",
                 runner.iteration, log.mean_return, log.mean_length
             ));
             let mut table = String::from("  reward term                  mean per episode\n");

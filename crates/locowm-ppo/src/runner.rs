@@ -110,6 +110,12 @@ impl<E: VecEnv, A: ActorCritic> OnPolicyRunner<E, A> {
 
     /// Runs one iteration: collect, GAE, update.
     pub fn iterate(&mut self) -> IterationLog {
+        self.iterate_with(|_, _| {})
+    }
+
+    /// Like [`OnPolicyRunner::iterate`], calling `on_step(t, info)` after every environment
+    /// step of the collection (e.g. to record world-model targets alongside the rollout).
+    pub fn iterate_with(&mut self, mut on_step: impl FnMut(usize, &E::Info)) -> IterationLog {
         let mut rng = Rng::seed_from_u64(mix_seed(self.seed, self.iteration));
         let spec = self.env.spec();
         let (n, ad, od, cd) = (spec.num_envs, spec.action_dim, spec.obs_dim, spec.critic_obs_dim);
@@ -139,6 +145,7 @@ impl<E: VecEnv, A: ActorCritic> OnPolicyRunner<E, A> {
             st.values[rows.clone()].copy_from_slice(&self.value);
 
             let tr = self.env.step(&st.actions[rows.start * ad..rows.end * ad]);
+            on_step(t, tr.info);
             self.terms.clear();
             tr.info.finished_episode_terms(&mut self.terms);
             nonfinite += tr.info.nonfinite_resets();

@@ -5,10 +5,20 @@
 //! acceleration × 0.25, projected gravity) — the MLP [`WorldModel`] that implements it, and
 //! the masked-target rule for training it from rollouts ([`forecast_masks`]).
 //!
+//! It also trains it ([`WorldModelTrainer`]: masked MSE from rollouts, its own Adam, so no
+//! gradient reaches the policy), measures it ([`r_squared`]), and converts a 9-vector into
+//! pitch, roll, their rates and world acceleration with the paper's appendix-A formulas
+//! ([`SubstateReading::from_substate`]).
+//!
 //! It depends on locowm-nn only: never on the simulator, so another crate can load the
-//! weights and predict with this crate as its only locowm dependency. Training inside
-//! Stage 1 and the appendix-A conversions are not here yet (issue 6).
+//! weights and predict with this crate as its only locowm dependency.
 #![warn(missing_docs)]
+
+mod substate;
+mod train;
+
+pub use substate::SubstateReading;
+pub use train::{RolloutTargets, WorldModelTrainer, r_squared, r_squared_pooled, recon_targets, rollout_targets};
 
 use std::path::Path;
 
@@ -30,7 +40,8 @@ pub trait SubstatePredictor {
     fn predict(&mut self, obs: &[f32], base_action: &[f32], batch: usize, out: &mut [f32]);
 }
 
-/// The MLP world model `(obs ‖ action) → H·9`.
+/// The MLP world model `(obs ‖ action) → H·9`. Saved as a bare `Mlp` file (loadable
+/// into `torch.nn.Sequential`); the observation width is recorded in the file's metadata.
 #[derive(Clone, Debug)]
 pub struct WorldModel {
     /// The network; input `obs_dim + action_dim`, output `H·9`.
@@ -64,9 +75,50 @@ impl WorldModel {
         })
     }
 
-    /// Loads a world model saved as a bare [`Mlp`] file.
-    pub fn load(path: &Path, obs_dim: usize) -> Result<Self, NnError> {
-        Self::new(Mlp::load(path)?, obs_dim)
+    /// A freshly initialised model `(obs_dim + action_dim) → hidden… → horizon·9` with
+    /// PyTorch's default initialisation from `seed` (LocoWM: hidden [512, 256, 128], H = 5).
+    pub fn init(obs_dim: usize, action_dim: usize, hidden: &[usize], horizon: usize, seed: u64) -> Self {
+        use locowm_nn::SeedableRng;
+        let mut sizes = vec![obs_dim + action_dim];
+        sizes.extend(hidden);
+        sizes.push(horizon * SUBSTATE_DIM);
+        let net = Mlp::new(
+            &locowm_nn::MlpConfig::new(&sizes),
+            &mut locowm_nn::Rng::seed_from_u64(seed),
+        );
+        Self::new(net, obs_dim).expect("sizes are consistent by construction")
+    }
+
+    /// Loads a world model saved by [`WorldModel::save`].
+    pub fn load(path: &Path) -> Result<Self, NnError> {
+        let f = locowm_nn::TensorFile::load(path)?;
+        let od = f.meta(path, "obs_dim")?;
+        let obs_dim = od.parse().map_err(|_| NnError::Checkpoint {
+            path: path.to_path_buf(),
+            field: "obs_dim".into(),
+            reason: format!("not an integer: {od:?}"),
+        })?;
+        Self::new(Mlp::load(path)?, obs_dim).map_err(|e| NnError::Checkpoint {
+            path: path.to_path_buf(),
+            field: "architecture".into(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// Saves the network with its observation width and horizon in the metadata.
+    pub fn save(&self, path: &Path) -> Result<(), NnError> {
+        let mut f = locowm_nn::TensorFile {
+            metadata: self.net.metadata(),
+            ..Default::default()
+        };
+        f.metadata.insert("obs_dim".into(), self.obs_dim.to_string());
+        f.metadata.insert("horizon".into(), self.horizon.to_string());
+        f.metadata.insert(
+            "substate".into(),
+            "ang_vel_b*0.25,lin_acc_w*0.25,projected_gravity_b".into(),
+        );
+        self.net.write_tensors("", &mut f);
+        f.save(path)
     }
 }
 
@@ -100,19 +152,9 @@ impl SubstatePredictor for WorldModel {
 
 /// Validity masks for H-step targets over a `steps`-long rollout of one environment:
 /// `mask[t·H + k]` is true iff none of `done[t..=t+k]` is set and `t + k < steps`, so a
-/// target never crosses an episode end nor the rollout boundary.
+/// target never crosses an episode end nor the rollout boundary (see [`rollout_targets`]).
 pub fn forecast_masks(done: &[bool], horizon: usize) -> Vec<bool> {
-    let steps = done.len();
-    let mut mask = vec![false; steps * horizon];
-    for t in 0..steps {
-        for k in 0..horizon {
-            if t + k >= steps || done[t + k] {
-                break;
-            }
-            mask[t * horizon + k] = true;
-        }
-    }
-    mask
+    rollout_targets(&vec![0.0; done.len() * SUBSTATE_DIM], done, 1, horizon).mask
 }
 
 #[cfg(test)]
