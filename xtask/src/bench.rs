@@ -167,9 +167,14 @@ fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {
         let (ret, wall, done) = pool.install(|| {
             let t = Instant::now();
             let mut r = runner(&run, seed);
+            let total = run.env_steps.div_ceil((run.envs * run.ppo.steps_per_env) as u64);
+            let bar = locowm_ppo::progress_bar(total, 0);
             while r.env_steps < run.env_steps {
-                r.iterate();
+                let log = r.iterate();
+                bar.set_position(r.iteration);
+                bar.set_message(log.summary());
             }
+            bar.finish_and_clear();
             let wall = t.elapsed().as_secs_f64();
             (evaluate(&mut r.ac, 50, 1_000_000 + seed), wall, r.env_steps)
         });

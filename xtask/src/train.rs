@@ -159,11 +159,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             "iteration,env_steps,mean_return,mean_length,episodes,value_loss,surrogate,entropy,kl,learning_rate,action_std,collect_s,learn_s,samples_per_s,nonfinite_resets,wm_loss,recon_loss,wm_r2_gravity_h5,recon_r2_gravity,wm_s"
         )?;
     }
-    let bar = indicatif::ProgressBar::new(profile.run.iterations);
-    bar.set_style(indicatif::ProgressStyle::with_template(
-        "{bar:30} {pos}/{len} it  {elapsed_precise}<{eta_precise}  {msg}",
-    )?);
-    bar.set_position(runner.iteration);
+    let bar = locowm_ppo::progress_bar(profile.run.iterations, runner.iteration);
     while runner.iteration < profile.run.iterations {
         let log = runner.iterate_with(|t, info| {
             recorded[t * n * 9..(t + 1) * n * 9].copy_from_slice(&info.wm_target);
@@ -210,10 +206,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             wm_s
         )?;
         bar.set_position(runner.iteration);
-        bar.set_message(format!(
-            "return {:.3}  len {:.0}  {:.0} samples/s",
-            log.mean_return, log.mean_length, log.samples_per_s
-        ));
+        bar.set_message(log.summary());
         if runner.iteration % profile.run.save_every == 0 || runner.iteration == profile.run.iterations {
             csv.flush()?;
             runner.save(&ckpt)?;
@@ -253,11 +246,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
                  5-step gravity {r2_wm:.3}; Recon R² {r2_recon:.3}",
                 runner.iteration, log.mean_return, log.mean_length
             ));
-            let mut table = String::from("  reward term                  mean per episode\n");
-            for (name, v) in &log.terms {
-                table.push_str(&format!("  {name:<28} {v:>10.4}\n"));
-            }
-            say(table);
+            say(log.term_table());
         }
     }
     bar.finish();

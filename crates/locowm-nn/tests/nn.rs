@@ -196,8 +196,9 @@ fn malformed_files_are_rejected_with_the_field() {
 }
 
 /// Loads our file into `torch.nn.Sequential` and compares a forward pass to 1e-5.
-/// Runs only with `LOCOWM_PYTHON_TESTS=1` (it needs torch and safetensors; see
-/// `bench/python/setup.sh`). `LOCOWM_PYTHON` picks the interpreter.
+/// Runs only with `LOCOWM_PYTHON_TESTS=1`. `LOCOWM_PYTHON` picks an interpreter that has
+/// torch and safetensors; without it the test installs them from PyPI into `target/pyenv`
+/// with `bench/python/setup.sh`.
 #[test]
 fn torch_sequential_loads_our_file() {
     if std::env::var("LOCOWM_PYTHON_TESTS").as_deref() != Ok("1") {
@@ -216,7 +217,23 @@ fn torch_sequential_loads_our_file() {
     io.insert("y", &[batch, 16], &y);
     let io_path = tmp("io.safetensors");
     io.save(&io_path).unwrap();
-    let python = std::env::var("LOCOWM_PYTHON").unwrap_or_else(|_| "python3".into());
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let python = match std::env::var("LOCOWM_PYTHON") {
+        Ok(p) => p,
+        Err(_) => {
+            let out = std::process::Command::new("bash")
+                .arg(root.join("bench/python/setup.sh"))
+                .arg(root.join("target/pyenv"))
+                .output()
+                .expect("running bench/python/setup.sh");
+            assert!(
+                out.status.success(),
+                "setup.sh failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            String::from_utf8_lossy(&out.stdout).trim().to_string()
+        }
+    };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/torch_interop.py");
     let out = std::process::Command::new(python)
         .arg(script)
@@ -224,6 +241,7 @@ fn torch_sequential_loads_our_file() {
         .arg(&io_path)
         .output()
         .expect("running python");
+    eprintln!("{}", String::from_utf8_lossy(&out.stdout).trim());
     assert!(
         out.status.success(),
         "torch interop failed:\n{}\n{}",

@@ -236,6 +236,45 @@ impl<E: VecEnv, A: ActorCritic> OnPolicyRunner<E, A> {
     }
 }
 
+impl IterationLog {
+    /// One line for a progress bar: return, length, losses, KL, learning rate, throughput.
+    pub fn summary(&self) -> String {
+        format!(
+            "return {:.3}  len {:.0}  vloss {:.4}  kl {:.4}  lr {:.1e}  std {:.3}  {:.0} samples/s ({:.2} s collect, {:.2} s learn)",
+            self.mean_return,
+            self.mean_length,
+            self.update.value_loss,
+            self.update.kl,
+            self.update.learning_rate,
+            self.update.action_std,
+            self.samples_per_s,
+            self.collect_s,
+            self.learn_s
+        )
+    }
+
+    /// The per-term reward table: name and mean per finished episode.
+    pub fn term_table(&self) -> String {
+        let mut t = String::from("  reward term                  mean per episode\n");
+        for (name, v) in &self.terms {
+            t.push_str(&format!("  {name:<28} {v:>10.4}\n"));
+        }
+        t
+    }
+}
+
+/// A progress bar over `total` iterations starting at `done`, hidden when stderr is not a
+/// terminal. Show [`IterationLog::summary`] as its message.
+pub fn progress_bar(total: u64, done: u64) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} it  {elapsed_precise}<{eta_precise}  {msg}")
+            .expect("static template"),
+    );
+    bar.set_position(done);
+    bar
+}
+
 /// The checkpoint hooks a runner needs from its actor-critic and environment.
 pub trait Checkpoint {
     /// Adds this object's tensors and metadata.
