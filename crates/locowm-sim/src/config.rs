@@ -117,6 +117,9 @@ pub struct EnvConfig {
     /// Reward weights by term name; missing names take the task's default weight, unknown
     /// names are a load error.
     pub rewards: BTreeMap<String, f32>,
+    /// The unsecured payload on the platform (`[payload]` present = on). Off in training
+    /// by default, as in the authors' code; on in evaluation.
+    pub payload: Option<crate::PayloadConfig>,
     /// Spread initial episode counters uniformly over the episode (rsl_rl's "random
     /// initial episode length"), so resets do not happen in lockstep.
     pub random_initial_episode_length: bool,
@@ -135,6 +138,7 @@ impl Default for EnvConfig {
             episode_s: 20.0,
             randomization: Randomization::default(),
             rewards: BTreeMap::new(),
+            payload: None,
             random_initial_episode_length: true,
         }
     }
@@ -198,6 +202,18 @@ impl EnvConfig {
         }
         if !(self.episode_s > 0.0) {
             return bad("episode_s", "must be positive");
+        }
+        if let Some(p) = &self.payload {
+            for (field, v) in [
+                ("radius", p.radius),
+                ("height", p.height),
+                ("mass", p.mass),
+                ("friction", p.friction),
+            ] {
+                if !(v > 0.0 && v.is_finite()) {
+                    return bad(&format!("payload.{field}"), "must be a positive number");
+                }
+            }
         }
         for (name, w) in &self.rewards {
             if RewardTerm::from_name(name).is_none() {

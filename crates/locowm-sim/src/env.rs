@@ -95,6 +95,22 @@ struct Origin {
     z: f32,
 }
 
+/// A scripted push on the base: a horizontal force of `force_n` newtons held for
+/// `duration_s` from `start_s` seconds after the episode start, in direction `direction_deg`
+/// measured from the robot's heading at the time (0° forward, 90° to its left).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushEvent {
+    /// Start, s after reset.
+    pub start_s: f32,
+    /// Duration, s.
+    pub duration_s: f32,
+    /// Force magnitude, N.
+    pub force_n: f32,
+    /// Direction relative to the heading, degrees.
+    pub direction_deg: f32,
+}
+
 /// One finished episode's per-term reward sums.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FinishedEpisode {
@@ -120,6 +136,10 @@ pub struct StepInfo {
     pub nonfinite_total: u64,
     /// Applied joint torques, `num_envs × 16`.
     pub torques: Vec<f32>,
+    /// Per env: the payload tipped this step (false without a payload).
+    pub payload_tipped: Vec<bool>,
+    /// Per env: the payload dropped below the base this step (false without a payload).
+    pub payload_dropped: Vec<bool>,
 }
 
 /// Per-environment state.
@@ -141,6 +161,8 @@ struct Env {
     next_resample: u32,
     sampler: CommandSampler,
     profile: Option<CommandProfile>,
+    push: Option<PushEvent>,
+    payload_flags: (bool, bool),
     wrench: (Vector, Vector),
     next_push: u32,
     ideal_acc: [f32; 2],
@@ -239,7 +261,10 @@ impl Go2wVecEnv {
             .map(|i| {
                 let cols = terrain.grid.columns.len();
                 let origin = Self::origin_for(&terrain, 0, i % cols);
-                let world = World::new(&model, &terrain.ground, &physics, Actuation::default(), origin.z + 0.5);
+                let mut world = World::new(&model, &terrain.ground, &physics, Actuation::default(), origin.z + 0.5);
+                if let Some(p) = &cfg.payload {
+                    world.add_payload(p);
+                }
                 Env {
                     world,
                     rng: EnvRng::seed_from_u64(env_seed(0, i)),
@@ -257,6 +282,8 @@ impl Go2wVecEnv {
                     next_resample: 0,
                     sampler: CommandSampler::for_task(cfg.task),
                     profile: None,
+                    push: None,
+                    payload_flags: (false, false),
                     wrench: (Vector::ZERO, Vector::ZERO),
                     next_push: u32::MAX,
                     ideal_acc: [0.0; 2],
@@ -296,6 +323,8 @@ impl Go2wVecEnv {
                 wm_target: vec![0.0; n * WM_TARGET],
                 finished: Vec::with_capacity(n),
                 torques: vec![0.0; n * 16],
+                payload_tipped: vec![false; n],
+                payload_dropped: vec![false; n],
                 ..Default::default()
             },
             cfg,
@@ -350,6 +379,16 @@ impl Go2wVecEnv {
         for e in &mut self.envs {
             e.profile = profile.clone();
         }
+    }
+
+    /// Schedules a push for environment `i` in every episode from now on (`None` clears it).
+    pub fn set_push(&mut self, i: usize, push: Option<PushEvent>) {
+        self.envs[i].push = push;
+    }
+
+    /// Payload pose and flags of environment `i`, if the task has a payload.
+    pub fn payload_status(&self, i: usize) -> Option<crate::PayloadStatus> {
+        self.envs[i].world.payload_status()
     }
 
     /// Resets every environment from `seed`.
@@ -421,6 +460,7 @@ impl Go2wVecEnv {
             self.truncated[i] = e.truncated;
             self.info.wm_target[i * 9..(i + 1) * 9].copy_from_slice(&e.wm_target);
             self.info.torques[i * 16..(i + 1) * 16].copy_from_slice(&e.torques);
+            (self.info.payload_tipped[i], self.info.payload_dropped[i]) = e.payload_flags;
             if let Some(mut f) = e.finished.take() {
                 f.env = i;
                 self.info.finished.push(f);
@@ -538,6 +578,7 @@ impl Env {
             u32::MAX
         };
         self.world.reset_state(pose, lin, ang, &q, &[0.0; 16]);
+        self.world.reset_payload();
         self.filtered = [0.0; 16];
         self.action = [0.0; 16];
         self.prev_action = [0.0; 16];
@@ -585,13 +626,23 @@ impl Env {
         let (force_b, torque_b) = self.wrench;
         let mut v_before = Vector::ZERO;
         let mut qd_before = [0.0f32; 16];
+        let h = ctx.cfg.physics_dt;
         for s in 0..ctx.cfg.decimation {
             self.target_line.rotate_right(1);
             self.target_line[0] = targets;
             self.applied = self.target_line[self.delay];
             self.world.set_targets(&self.applied);
             let rot = self.world.base_pose().rotation;
-            self.world.set_base_wrench(rot * force_b, rot * torque_b);
+            let mut force = rot * force_b;
+            if let Some(p) = self.push {
+                let t = self.step as f32 * ctx.cfg.control_dt() + s as f32 * h;
+                if t >= p.start_s && t < p.start_s + p.duration_s {
+                    let fwd = rot * Vector::X;
+                    let heading = fwd.y.atan2(fwd.x) + p.direction_deg.to_radians();
+                    force += Vector::new(heading.cos(), heading.sin(), 0.0) * p.force_n;
+                }
+            }
+            self.world.set_base_wrench(force, rot * torque_b);
             if s + 1 == ctx.cfg.decimation {
                 v_before = self.world.base_velocity().0;
                 qd_before = self.world.joint_state().1;
@@ -602,7 +653,6 @@ impl Env {
             self.recover(ctx);
             return;
         }
-        let h = ctx.cfg.physics_dt;
         let (v_after, _) = self.world.base_velocity();
         self.lin_acc_w = (v_after - v_before) / h;
         let (q, qd) = self.world.joint_state();
@@ -610,6 +660,10 @@ impl Env {
             self.joint_acc[k] = (qd[k] - qd_before[k]) / h;
         }
         self.torques = self.world.motor_torques(&self.applied, &q, &qd);
+        self.payload_flags = self
+            .world
+            .payload_status()
+            .map_or((false, false), |p| (p.tipped, p.dropped));
         self.step += 1;
 
         // 3. Terminations.

@@ -19,10 +19,12 @@ mod world;
 
 pub use config::{EnvConfig, Randomization, Task, TerrainChoice};
 pub use env::{
-    ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY, POLICY_OBS,
+    ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY, POLICY_OBS, PushEvent,
     SCAN_POINTS, StepInfo, StepOutput, WM_TARGET, lowpass_alpha,
 };
-pub use world::{Actuation, Ground, PhysicsConfig, RobotModel, WheelShape, World};
+pub use world::{
+    Actuation, Ground, PLATFORM_TOP_Z, PayloadConfig, PayloadStatus, PhysicsConfig, RobotModel, WheelShape, World,
+};
 
 /// The 16 actuated joints in the order used by actions, joint observations and torques:
 /// the 12 leg joints leg-major (FR, FL, RR, RL; hip, thigh, calf), then the 4 wheels in the

@@ -84,6 +84,46 @@ impl Default for PhysicsConfig {
     }
 }
 
+/// Height of the platform's top surface in the base frame, m (see `assets/go2w.urdf`).
+pub const PLATFORM_TOP_Z: f32 = 0.067;
+
+/// The unsecured payload: an upright cylinder resting on the platform (reference §2.2).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PayloadConfig {
+    /// Radius, m.
+    pub radius: f32,
+    /// Height, m.
+    pub height: f32,
+    /// Mass, kg.
+    pub mass: f32,
+    /// Friction coefficient, combined with the platform's by multiplication.
+    pub friction: f32,
+}
+
+impl Default for PayloadConfig {
+    fn default() -> Self {
+        Self {
+            radius: 0.032,
+            height: 0.16,
+            mass: 0.5,
+            friction: 1.0,
+        }
+    }
+}
+
+/// The payload's state relative to the base.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PayloadStatus {
+    /// Payload pose (body frame: its axis is +Z).
+    pub pose: Pose,
+    /// Tilt of its axis from world vertical > 45°, or its centre > 0.15 m below the base
+    /// origin (the control-metric evaluation rule).
+    pub tipped: bool,
+    /// Its centre below the base origin (the success-evaluation rule).
+    pub dropped: bool,
+}
+
 /// The robot description, loaded, validated and with fixed links merged, once for all
 /// worlds.
 #[derive(Clone, Debug)]
@@ -165,6 +205,7 @@ pub struct World {
     /// Colliders of the base (index 0) and of each hip, thigh and calf (1..=12, [`JOINTS`]
     /// leg order), for contact checks.
     body_colliders: Vec<(usize, ColliderHandle)>,
+    ground: ColliderHandle,
     /// Actuation settings.
     pub act: Actuation,
     /// Per-joint stiffness (legs) used by the motors.
@@ -172,6 +213,7 @@ pub struct World {
     /// Per-joint damping used by the motors.
     pub kd: [f32; 16],
     mass: f32,
+    payload: Option<(RigidBodyHandle, PayloadConfig)>,
 }
 
 impl std::fmt::Debug for World {
@@ -272,7 +314,7 @@ impl World {
             .position(ground.pose)
             .friction(physics.ground_friction)
             .build();
-        colliders.insert(ground);
+        let ground = colliders.insert(ground);
 
         let mut params = IntegrationParameters {
             dt: physics.dt,
@@ -300,10 +342,12 @@ impl World {
             dof,
             wheel_colliders,
             body_colliders,
+            ground,
             kp: [act.leg_kp; 16],
             kd: std::array::from_fn(|k| if k < 12 { act.leg_kd } else { act.wheel_kd }),
             act,
             mass,
+            payload: None,
         };
         w.configure_motors();
         let q0 = w.act.q0;
@@ -409,6 +453,48 @@ impl World {
         rb.reset_torques(false);
     }
 
+    /// Adds the payload to the world (once) and places it on the platform.
+    pub fn add_payload(&mut self, cfg: &PayloadConfig) {
+        if self.payload.is_none() {
+            let body = self.bodies.insert(RigidBodyBuilder::dynamic().can_sleep(false).build());
+            // rapier cylinders stand along local Y; turn the axis to the body's +Z
+            let col = ColliderBuilder::cylinder(cfg.height / 2.0, cfg.radius)
+                .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
+                .mass(cfg.mass)
+                .friction(cfg.friction)
+                .friction_combine_rule(CoefficientCombineRule::Multiply)
+                .build();
+            self.colliders.insert_with_parent(col, body, &mut self.bodies);
+            self.payload = Some((body, cfg.clone()));
+        }
+        self.reset_payload();
+    }
+
+    /// Puts the payload upright on the platform surface, at rest, aligned with the base.
+    pub fn reset_payload(&mut self) {
+        let Some((h, cfg)) = self.payload.clone() else { return };
+        let base = self.base_pose();
+        let centre = base * Vector::new(0.0, 0.0, PLATFORM_TOP_Z + cfg.height / 2.0 + 0.001);
+        let rb = &mut self.bodies[h];
+        rb.set_position(Pose::from_parts(centre, base.rotation), true);
+        rb.set_linvel(Vector::ZERO, true);
+        rb.set_angvel(Vector::ZERO, true);
+    }
+
+    /// The payload's pose and flags, if there is one.
+    pub fn payload_status(&self) -> Option<PayloadStatus> {
+        let (h, _) = self.payload.as_ref()?;
+        let pose = *self.bodies[*h].position();
+        let axis = pose.rotation * Vector::Z;
+        let base_z = self.base_pose().translation.z;
+        let z = pose.translation.z;
+        Some(PayloadStatus {
+            pose,
+            tipped: axis.z < std::f32::consts::FRAC_1_SQRT_2 || z < base_z - 0.15,
+            dropped: z < base_z,
+        })
+    }
+
     /// Adds `dv` to the base's linear velocity (a velocity push).
     pub fn add_base_velocity(&mut self, dv: Vector) {
         let mb = self.multibody_mut();
@@ -428,12 +514,13 @@ impl World {
         rb.add_torque(torque, false);
     }
 
-    /// Largest contact-force magnitude (N) on the base (slot 0) and on each hip, thigh and
-    /// calf (slots 1..=12) over the last step.
+    /// Largest ground-contact force magnitude (N) on the base (slot 0) and on each hip, thigh
+    /// and calf (slots 1..=12) over the last step.
     pub fn body_contact_forces(&self, out: &mut [f32; 13]) {
         out.fill(0.0);
         for &(slot, c) in &self.body_colliders {
-            for pair in self.narrow_phase.contact_pairs_with(c) {
+            // only the ground counts: the payload resting on the platform is not a fall
+            if let Some(pair) = self.narrow_phase.contact_pair(c, self.ground) {
                 let f = pair.total_impulse_magnitude() / self.params.dt;
                 out[slot] = out[slot].max(f);
             }
@@ -490,11 +577,11 @@ impl World {
         (q, qd)
     }
 
-    /// Contact force on each wheel from the environment (world frame, N), over the last step.
+    /// Contact force on each wheel from the ground (world frame, N), over the last step.
     pub fn wheel_contact_forces(&self) -> [Vector; 4] {
         let mut out = [Vector::ZERO; 4];
         for (k, &wheel) in self.wheel_colliders.iter().enumerate() {
-            for pair in self.narrow_phase.contact_pairs_with(wheel) {
+            if let Some(pair) = self.narrow_phase.contact_pair(wheel, self.ground) {
                 let sign = if pair.collider1 == wheel { -1.0 } else { 1.0 };
                 out[k] += pair.total_impulse() * (sign / self.params.dt);
             }

@@ -168,3 +168,68 @@ fn long_random_rollout_stays_finite() {
     }
     assert_eq!(resets, 0, "non-finite states were reset");
 }
+
+fn with_payload() -> EnvConfig {
+    EnvConfig {
+        payload: Some(locowm_sim::PayloadConfig::default()),
+        ..quiet(Task::Locomotion, TerrainChoice::Flat)
+    }
+}
+
+#[test]
+fn payload_rests_on_the_platform_while_standing() {
+    let mut e = Go2wVecEnv::new(with_payload(), model(), 1);
+    e.reset(4);
+    let zeros = vec![0.0f32; 16];
+    for _ in 0..100 {
+        let out = e.step(&zeros);
+        assert!(!out.info.payload_tipped[0] && !out.info.payload_dropped[0]);
+    }
+    let (base, _, _) = e.base_state(0);
+    let p = e.payload_status(0).unwrap();
+    let above = p.pose.translation.z - base.translation.z;
+    assert!(
+        (above - (locowm_sim::PLATFORM_TOP_Z + 0.08)).abs() < 0.01,
+        "payload centre {above} m above the base"
+    );
+    let fz: f32 = e.wheel_forces(0).iter().map(|f| f.z).sum();
+    let mg = (19.806 + 0.5) * 9.81;
+    assert!(
+        (fz - mg).abs() < 0.03 * mg,
+        "wheels carry robot and payload: {fz} vs {mg}"
+    );
+}
+
+#[test]
+fn a_scripted_push_moves_the_base_and_can_tip_the_payload() {
+    let mut e = Go2wVecEnv::new(with_payload(), model(), 2);
+    // env 0: 100 N to the robot's left for 0.1 s at t = 1 s; env 1: a violent shove
+    e.set_push(
+        0,
+        Some(locowm_sim::PushEvent {
+            start_s: 1.0,
+            duration_s: 0.1,
+            force_n: 100.0,
+            direction_deg: 90.0,
+        }),
+    );
+    e.set_push(
+        1,
+        Some(locowm_sim::PushEvent {
+            start_s: 1.0,
+            duration_s: 0.3,
+            force_n: 400.0,
+            direction_deg: 0.0,
+        }),
+    );
+    e.reset(5);
+    let zeros = vec![0.0f32; 32];
+    let (mut peak_vy, mut tipped) = (0.0f32, false);
+    for _ in 0..100 {
+        let out = e.step(&zeros);
+        tipped |= out.info.payload_tipped[1];
+        peak_vy = peak_vy.max(e.base_state(0).1.y);
+    }
+    assert!(peak_vy > 0.2, "the push to the left had no effect: {peak_vy}");
+    assert!(tipped, "a 400 N, 0.3 s shove should tip the payload");
+}
