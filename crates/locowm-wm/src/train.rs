@@ -231,42 +231,46 @@ impl WorldModelTrainer {
     }
 }
 
+/// `(Σ(y − ŷ)², Σ(y − ȳ)², count)` of component `c` over the valid entries at `offsets`.
+fn squared_sums(pred: &[f32], t: &RolloutTargets, offsets: &std::ops::Range<usize>, c: usize) -> (f64, f64, usize) {
+    let h = t.horizon;
+    let idx = |i: usize, o: usize| (i * h + o) * SUBSTATE_DIM + c;
+    let valid = || {
+        (0..t.mask.len() / h)
+            .flat_map(move |i| offsets.clone().map(move |o| (i, o)))
+            .filter(|&(i, o)| t.mask[i * h + o])
+    };
+    let (mut s, mut k) = (0.0f64, 0usize);
+    for (i, o) in valid() {
+        s += t.targets[idx(i, o)] as f64;
+        k += 1;
+    }
+    if k == 0 {
+        return (0.0, 0.0, 0);
+    }
+    let mean = s / k as f64;
+    let (mut res, mut tot) = (0.0f64, 0.0f64);
+    for (i, o) in valid() {
+        let j = idx(i, o);
+        res += ((t.targets[j] - pred[j]) as f64).powi(2);
+        tot += (t.targets[j] as f64 - mean).powi(2);
+    }
+    (res, tot, k)
+}
+
 /// Coefficient of determination per substate component over valid entries:
 /// `1 − Σ(y − ŷ)² / Σ(y − ȳ)²`, for each of the 9 components pooled over the horizon
-/// offsets selected by `offsets` (e.g. `4..5` for the 5-step-ahead forecast).
+/// offsets selected by `offsets` (e.g. `4..5` for the 5-step-ahead forecast). NaN where a
+/// component has fewer than two valid entries or no variance.
 pub fn r_squared(pred: &[f32], t: &RolloutTargets, offsets: std::ops::Range<usize>) -> [f32; SUBSTATE_DIM] {
-    let h = t.horizon;
-    let n = t.mask.len() / h;
-    let mut out = [f32::NAN; SUBSTATE_DIM];
-    for c in 0..SUBSTATE_DIM {
-        let (mut s, mut k) = (0.0f64, 0usize);
-        for i in 0..n {
-            for o in offsets.clone() {
-                if t.mask[i * h + o] {
-                    s += t.targets[(i * h + o) * SUBSTATE_DIM + c] as f64;
-                    k += 1;
-                }
-            }
+    std::array::from_fn(|c| {
+        let (res, tot, k) = squared_sums(pred, t, &offsets, c);
+        if k < 2 || tot <= 0.0 {
+            f32::NAN
+        } else {
+            (1.0 - res / tot) as f32
         }
-        if k < 2 {
-            continue;
-        }
-        let mean = s / k as f64;
-        let (mut ss_res, mut ss_tot) = (0.0f64, 0.0f64);
-        for i in 0..n {
-            for o in offsets.clone() {
-                if t.mask[i * h + o] {
-                    let j = (i * h + o) * SUBSTATE_DIM + c;
-                    ss_res += ((t.targets[j] - pred[j]) as f64).powi(2);
-                    ss_tot += (t.targets[j] as f64 - mean).powi(2);
-                }
-            }
-        }
-        if ss_tot > 0.0 {
-            out[c] = (1.0 - ss_res / ss_tot) as f32;
-        }
-    }
-    out
+    })
 }
 
 /// Variance-weighted R² of several components together (`1 − ΣΣres / ΣΣtot` over the
@@ -278,32 +282,11 @@ pub fn r_squared_pooled(
     offsets: std::ops::Range<usize>,
     comps: std::ops::Range<usize>,
 ) -> f32 {
-    let h = t.horizon;
-    let n = t.mask.len() / h;
     let (mut res, mut tot) = (0.0f64, 0.0f64);
     for c in comps {
-        let (mut s, mut k) = (0.0f64, 0usize);
-        for i in 0..n {
-            for o in offsets.clone() {
-                if t.mask[i * h + o] {
-                    s += t.targets[(i * h + o) * SUBSTATE_DIM + c] as f64;
-                    k += 1;
-                }
-            }
-        }
-        if k == 0 {
-            continue;
-        }
-        let mean = s / k as f64;
-        for i in 0..n {
-            for o in offsets.clone() {
-                if t.mask[i * h + o] {
-                    let j = (i * h + o) * SUBSTATE_DIM + c;
-                    res += ((t.targets[j] - pred[j]) as f64).powi(2);
-                    tot += (t.targets[j] as f64 - mean).powi(2);
-                }
-            }
-        }
+        let (r, s, _) = squared_sums(pred, t, &offsets, c);
+        res += r;
+        tot += s;
     }
     if tot > 0.0 { (1.0 - res / tot) as f32 } else { f32::NAN }
 }
