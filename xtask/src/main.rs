@@ -5,6 +5,7 @@
 
 mod bench;
 mod ci;
+mod rollout;
 mod train;
 
 /// rapier allocates inside every physics substep; mimalloc's per-thread heaps keep that
@@ -34,6 +35,9 @@ commands:
                       Stage 1: PPO base policy on the Go2-W simulator, with the world model
                       (H = 5) and the Recon model trained on the same rollouts; run directory
                       with config, git revision, CSV log, checkpoints and a sha256 manifest
+  rollout --scenario <file.toml> --out <file.mcap>
+                      one scripted Go2-W rollout (open-loop joint targets or a policy) logged to
+                      MCAP: base pose/velocity/acceleration, joints, torques, wheel forces, payload
   help                this text
 ";
 
@@ -60,6 +64,10 @@ fn run() -> Result<()> {
         "train-stage1" => {
             release_or_reexec(&args)?;
             train::run(rest)
+        }
+        "rollout" => {
+            release_or_reexec(&args)?;
+            rollout::run(rest)
         }
         "help" | "--help" | "-h" => {
             print!("{HELP}");

@@ -495,6 +495,11 @@ impl Go2wVecEnv {
         self.envs[i].world.wheel_contact_forces()
     }
 
+    /// Torques applied by environment `i`'s motors in its last step.
+    pub fn last_torques(&self, i: usize) -> [f32; 16] {
+        self.envs[i].torques
+    }
+
     /// Current command of environment `i`.
     pub fn command(&self, i: usize) -> [f32; 3] {
         self.envs[i].command

@@ -1,0 +1,248 @@
+//! `cargo xtask rollout --scenario <file.toml> --out <file.mcap>`: a scripted rollout of one
+//! Go2-W, logged to MCAP as JSON messages with JSON schemas (Foxglove and the Python `mcap`
+//! reader open it).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use locowm_nn::Mlp;
+use locowm_sim::commands::CommandProfile;
+use locowm_sim::{
+    ACTIONS, Actuation, EnvConfig, Go2wVecEnv, JOINTS, PayloadConfig, Randomization, RobotModel, TerrainChoice,
+    default_urdf,
+};
+use serde::Deserialize;
+use serde_json::json;
+
+use crate::Flags;
+
+/// A rollout scenario.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Scenario {
+    terrain: TerrainChoice,
+    seconds: f32,
+    #[serde(default)]
+    seed: u64,
+    #[serde(default)]
+    payload: bool,
+    /// A base-policy actor (`actor.safetensors`); otherwise `targets` drive the joints.
+    #[serde(default)]
+    policy: Option<PathBuf>,
+    /// Velocity command profile seen by the policy.
+    #[serde(default)]
+    command: Option<CommandProfile>,
+    /// Open-loop joint targets: 12 leg angles (rad) and 4 wheel speeds (rad/s), each held
+    /// from `at_s` on.
+    #[serde(default)]
+    targets: Vec<TargetStep>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TargetStep {
+    at_s: f32,
+    joint_targets: Vec<f32>,
+}
+
+fn load(path: &Path) -> Result<Scenario> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let s: Scenario = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e))?;
+    let p = path.display();
+    if !(s.seconds > 0.0 && s.seconds <= 600.0) {
+        bail!("{p}: seconds: must be in (0, 600]");
+    }
+    if s.policy.is_none() && s.targets.is_empty() {
+        bail!("{p}: targets: give open-loop [[targets]] or a policy");
+    }
+    for (i, t) in s.targets.iter().enumerate() {
+        if t.joint_targets.len() != ACTIONS {
+            bail!(
+                "{p}: targets[{i}].joint_targets: expected {ACTIONS} values, got {}",
+                t.joint_targets.len()
+            );
+        }
+        if t.joint_targets.iter().any(|v| !v.is_finite()) || !t.at_s.is_finite() {
+            bail!("{p}: targets[{i}]: values must be finite numbers");
+        }
+    }
+    Ok(s)
+}
+
+const STATE_SCHEMA: &str = r#"{
+  "type": "object",
+  "title": "locowm.Go2wState",
+  "properties": {
+    "t": {"type": "number", "description": "seconds since reset"},
+    "command": {"type": "array", "items": {"type": "number"}},
+    "reward": {"type": "number"},
+    "base": {"type": "object", "properties": {
+      "position": {"type": "array", "items": {"type": "number"}},
+      "orientation_xyzw": {"type": "array", "items": {"type": "number"}},
+      "linear_velocity": {"type": "array", "items": {"type": "number"}},
+      "angular_velocity": {"type": "array", "items": {"type": "number"}},
+      "linear_acceleration": {"type": "array", "items": {"type": "number"}}}},
+    "joints": {"type": "object", "properties": {
+      "names": {"type": "array", "items": {"type": "string"}},
+      "position": {"type": "array", "items": {"type": "number"}},
+      "velocity": {"type": "array", "items": {"type": "number"}},
+      "torque": {"type": "array", "items": {"type": "number"}}}},
+    "wheel_contact_force": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+    "payload": {"type": ["object", "null"], "properties": {
+      "position": {"type": "array", "items": {"type": "number"}},
+      "orientation_xyzw": {"type": "array", "items": {"type": "number"}},
+      "tipped": {"type": "boolean"}, "dropped": {"type": "boolean"}}}
+  }
+}"#;
+
+pub(crate) fn run(args: &[String]) -> Result<()> {
+    let mut flags = Flags::new(args);
+    let Some(scenario) = flags.value("--scenario")? else {
+        bail!("rollout needs --scenario <file.toml>")
+    };
+    let Some(out) = flags.value("--out")? else {
+        bail!("rollout needs --out <file.mcap>")
+    };
+    flags.finish()?;
+    let (n, path) = write_rollout(Path::new(&scenario), Path::new(&out))?;
+    eprintln!("wrote {n} control steps to {}", path.display());
+    Ok(())
+}
+
+/// Runs the scenario and writes the MCAP file atomically; returns the number of steps.
+pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathBuf)> {
+    let s = load(scenario)?;
+    let cfg = EnvConfig {
+        terrain: s.terrain,
+        randomization: Randomization::none(),
+        random_initial_episode_length: false,
+        payload: s.payload.then(PayloadConfig::default),
+        episode_s: s.seconds + 1.0,
+        ..Default::default()
+    };
+    let dt = cfg.control_dt();
+    let mut policy = match &s.policy {
+        Some(p) => {
+            let m = Mlp::load(p)?;
+            if m.input_dim() != locowm_sim::POLICY_OBS || m.output_dim() != ACTIONS {
+                bail!(
+                    "{}: policy: expected a {}→{} actor, got {:?}",
+                    p.display(),
+                    locowm_sim::POLICY_OBS,
+                    ACTIONS,
+                    m.sizes()
+                );
+            }
+            let ws = m.workspace(1);
+            Some((m, ws))
+        }
+        None => None,
+    };
+    let mut env = Go2wVecEnv::new(cfg, RobotModel::load(&default_urdf())?, 1);
+    env.set_command_profile(s.command.clone());
+    env.reset(s.seed);
+
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let mut w = mcap::WriteOptions::new().compression(None).create(&mut buf)?;
+    let sid = w.add_schema("locowm.Go2wState", "jsonschema", STATE_SCHEMA.as_bytes())?;
+    let cid = w.add_channel(sid, "/locowm/state", "json", &BTreeMap::new())?;
+    let q0 = Actuation::default().q0;
+    let steps = (s.seconds / dt).round() as usize;
+    let mut action = vec![0.0f32; ACTIONS];
+    for k in 0..steps {
+        let t = k as f32 * dt;
+        match &mut policy {
+            Some((m, ws)) => action.copy_from_slice(m.forward_one(env.observations().0, ws)),
+            None => {
+                if let Some(step) = s.targets.iter().rev().find(|x| x.at_s <= t) {
+                    for j in 0..ACTIONS {
+                        let q = step.joint_targets[j];
+                        action[j] = if j < 12 { (q - q0[j]) / 0.25 } else { q / 10.0 };
+                    }
+                }
+            }
+        }
+        let reward = env.step(&action).reward[0];
+        let (pose, v, wv) = env.base_state(0);
+        let (q, qd) = env.joint_state(0);
+        let torques = &env_torques(&env);
+        let acc = env.base_acceleration(0);
+        let wheels: Vec<[f32; 3]> = env.wheel_forces(0).iter().map(|f| f.to_array()).collect();
+        let payload = env.payload_status(0).map(|p| {
+            json!({"position": p.pose.translation.to_array(), "orientation_xyzw": p.pose.rotation.to_array(),
+                   "tipped": p.tipped, "dropped": p.dropped})
+        });
+        let msg = json!({
+            "t": t + dt,
+            "command": env.command(0),
+            "reward": reward,
+            "base": {"position": pose.translation.to_array(), "orientation_xyzw": pose.rotation.to_array(),
+                     "linear_velocity": v.to_array(), "angular_velocity": wv.to_array(),
+                     "linear_acceleration": acc.to_array()},
+            "joints": {"names": JOINTS, "position": q, "velocity": qd, "torque": torques},
+            "wheel_contact_force": wheels,
+            "payload": payload,
+        });
+        let ns = ((k + 1) as f64 * dt as f64 * 1e9) as u64;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: k as u32,
+                log_time: ns,
+                publish_time: ns,
+            },
+            msg.to_string().as_bytes(),
+        )?;
+    }
+    w.finish()?;
+    drop(w);
+    locowm_nn::atomic_write(out, buf.get_ref())?;
+    Ok((steps, out.to_path_buf()))
+}
+
+fn env_torques(env: &Go2wVecEnv) -> Vec<f32> {
+    env.last_torques(0).to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_a_readable_mcap_and_rejects_bad_scenarios() {
+        let dir = std::env::temp_dir().join(format!("locowm-rollout-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let scen = dir.join("s.toml");
+        std::fs::write(&scen, "terrain = \"flat\"\nseconds = 0.5\npayload = true\n[[targets]]\nat_s = 0.0\njoint_targets = [0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 5.0, 5.0, 5.0, 5.0]\n").unwrap();
+        let out = dir.join("r.mcap");
+        let (n, _) = write_rollout(&scen, &out).unwrap();
+        assert_eq!(n, 25);
+        let bytes = std::fs::read(&out).unwrap();
+        let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .collect::<Result<Vec<_>, _>>()
+            .unwrap();
+        assert_eq!(msgs.len(), 25);
+        assert_eq!(msgs[0].channel.message_encoding, "json");
+        assert_eq!(msgs[0].channel.schema.as_ref().unwrap().encoding, "jsonschema");
+        let v: serde_json::Value = serde_json::from_slice(&msgs[24].data).unwrap();
+        assert_eq!(v["joints"]["names"][12], "FR_foot_joint");
+        assert_eq!(v["joints"]["torque"].as_array().unwrap().len(), 16);
+        assert!(v["payload"]["position"][2].as_f64().unwrap() > 0.3);
+
+        std::fs::write(
+            &scen,
+            "terrain = \"flat\"\nseconds = 1.0\n[[targets]]\nat_s = 0.0\njoint_targets = [0.0]\n",
+        )
+        .unwrap();
+        let e = write_rollout(&scen, &out).unwrap_err().to_string();
+        assert!(e.contains("targets[0].joint_targets"), "{e}");
+        std::fs::write(&scen, "terrain = \"moon\"\nseconds = 1.0\n").unwrap();
+        let e = write_rollout(&scen, &out).unwrap_err().to_string();
+        assert!(e.contains("terrain") || e.contains("moon"), "{e}");
+        std::fs::write(&scen, "terrain = \"flat\"\nsecs = 1.0\n").unwrap();
+        let e = write_rollout(&scen, &out).unwrap_err().to_string();
+        assert!(e.contains("secs"), "{e}");
+    }
+}
