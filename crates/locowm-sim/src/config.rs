@@ -28,6 +28,10 @@ pub enum TerrainChoice {
     Stage1,
     /// One row of the hardest stage-1 rough tiles (4 Perlin, 4 random): benchmarks, tests.
     Rough,
+    /// The 16 evaluation lanes (4 types × 4 tiers); env i drives lane i mod 16.
+    EvalLanes,
+    /// The 12 m payload success track, same 16 conditions.
+    SuccessTrack,
 }
 
 /// Domain randomisation switches (reference §10). Each is on in training by default.

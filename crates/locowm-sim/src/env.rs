@@ -240,6 +240,8 @@ impl Go2wVecEnv {
             TerrainChoice::Flat => TerrainGrid::flat(),
             TerrainChoice::Stage1 => TerrainGrid::stage1(),
             TerrainChoice::Rough => TerrainGrid::rough(),
+            TerrainChoice::EvalLanes => TerrainGrid::eval_lanes(),
+            TerrainChoice::SuccessTrack => TerrainGrid::success_track(),
         };
         let map = grid.build();
         let ground = Ground::from_heightmap(&map);
@@ -758,6 +760,9 @@ impl Env {
         let p = self.world.base_pose().translation;
         let dist = ((p.x - self.origin.x).powi(2) + (p.y - self.origin.y).powi(2)).sqrt();
         let cmd = (self.sampled_command[0].powi(2) + self.sampled_command[1].powi(2)).sqrt();
+        if grid.column_tier.is_some() {
+            return; // evaluation grids have no curriculum
+        }
         let mut row = self.origin.row as i64;
         if dist > grid.tile / 2.0 {
             row += 1;

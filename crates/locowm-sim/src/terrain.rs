@@ -115,9 +115,15 @@ pub enum TileKind {
         /// Amplitude at difficulty 1, m (0.10).
         amplitude: f32,
     },
-    /// Evaluation slope ridge: up-ramp of slope `0.30·s` over 1 m starting 1 m ahead of the
-    /// tile centre, 0.4 m plateau, 1 m down-ramp.
-    SlopeRidge,
+    /// Evaluation slope ridge: up-ramp of slope `0.30·s` over 1 m starting `start` m ahead
+    /// of the tile centre, a `plateau` m plateau, 1 m down-ramp (lanes: 1.0 / 0.4; success
+    /// track: 2.0 / 0.5).
+    SlopeRidge {
+        /// Ramp start ahead of the tile centre, m.
+        start: f32,
+        /// Plateau length, m.
+        plateau: f32,
+    },
     /// Evaluation speed bumps: 0.2 m long blocks of height `0.12·s`, every 1 m.
     Bumps,
     /// Evaluation one-sided bridge: the +y half raised by `0.25·s`.
@@ -163,10 +169,12 @@ fn perlin_like(n: usize, ix: usize, iy: usize, frequency: f32, octaves: u32, see
 /// meet without a cliff and without the authors' one-pixel zero notch (docs/decisions.md).
 pub const EDGE_TAPER: f32 = 0.25;
 
-/// Height of a tile of `kind` at local offset `(dx, dy)` from its centre, for a square tile
-/// of side `size` sampled at `res`. `seed` fixes the random kinds.
-pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size: f32, res: f32, seed: u64) -> f32 {
-    let half = size / 2.0;
+/// Height of a tile of `kind` at local offset `(dx, dy)` from its centre, for a tile of
+/// `size_x × size_y` sampled at `res`. `seed` fixes the random kinds.
+#[allow(clippy::too_many_arguments)]
+pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size_x: f32, size_y: f32, res: f32, seed: u64) -> f32 {
+    let (half, half_y) = (size_x / 2.0, size_y / 2.0);
+    let size = size_x;
     let raw = match kind {
         TileKind::Flat => 0.0,
         TileKind::Perlin {
@@ -191,15 +199,15 @@ pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size: f32, res: f32
             let lambda = 1.55 + 0.10 * s;
             amplitude * s * (std::f32::consts::TAU * dx / lambda).sin()
         }
-        TileKind::SlopeRidge => {
+        TileKind::SlopeRidge { start, plateau } => {
             let slope = 0.30 * s;
-            let x = dx - 1.0;
+            let x = dx - start;
             if (0.0..1.0).contains(&x) {
                 slope * x
-            } else if (1.0..1.4).contains(&x) {
+            } else if (1.0..1.0 + plateau).contains(&x) {
                 slope
-            } else if (1.4..2.4).contains(&x) {
-                slope * (2.4 - x)
+            } else if (1.0 + plateau..2.0 + plateau).contains(&x) {
+                slope * (2.0 + plateau - x)
             } else {
                 0.0
             }
@@ -221,7 +229,7 @@ pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size: f32, res: f32
     // Taper to zero at the tile edge (the bridge keeps its height along x: it is one
     // continuous raised lane in evaluation).
     let ex = (half - dx.abs()) / EDGE_TAPER;
-    let ey = (half - dy.abs()) / EDGE_TAPER;
+    let ey = (half_y - dy.abs()) / EDGE_TAPER;
     let fade = match kind {
         TileKind::Bridge => ey.clamp(0.0, 1.0),
         _ => ex.min(ey).clamp(0.0, 1.0),
@@ -229,12 +237,18 @@ pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size: f32, res: f32
     raw * fade
 }
 
-/// A grid of square tiles: `rows` along x (difficulty increases with the row), `cols`
-/// along y (one kind per column), surrounded by a flat border.
+/// A grid of tiles: `rows` along x (difficulty increases with the row), `cols` along y
+/// (one kind per column), surrounded by a flat border.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TerrainGrid {
-    /// Tile side, m.
+    /// Tile length along x, m.
     pub tile: f32,
+    /// Tile width along y, m.
+    pub tile_y: f32,
+    /// A fixed tier per column (evaluation lanes), overriding the row difficulty.
+    pub column_tier: Option<Vec<f32>>,
+    /// Features exist only for `dx` in this range from the tile centre (success track).
+    pub feature_band: Option<(f32, f32)>,
     /// Flat border around the grid, m.
     pub border: f32,
     /// Grid spacing, m.
@@ -262,6 +276,9 @@ impl TerrainGrid {
         columns.extend([TileKind::RandomUniform { max_height: 0.05 }; 6]);
         Self {
             tile: 8.0,
+            tile_y: 8.0,
+            column_tier: None,
+            feature_band: None,
             border: 20.0,
             res: 0.1,
             rows: 10,
@@ -281,12 +298,65 @@ impl TerrainGrid {
     /// A single flat tile (tests, benchmarks).
     pub fn flat() -> Self {
         Self {
-            tile: 8.0,
-            border: 20.0,
-            res: 0.1,
             rows: 1,
             columns: vec![TileKind::Flat],
             seed: 0,
+            ..Self::stage1()
+        }
+    }
+
+    /// The 16 evaluation lanes (reference §9.4): 4 identical rows of 8 m × 4 m tiles; column
+    /// c is type c / 4 (slope ridge, bumps, Perlin, one-sided bridge) at tier
+    /// [25, 50, 75, 100] % (c mod 4).
+    pub fn eval_lanes() -> Self {
+        let kinds = [
+            TileKind::SlopeRidge {
+                start: 1.0,
+                plateau: 0.4,
+            },
+            TileKind::Bumps,
+            TileKind::Perlin {
+                max_height: 0.10,
+                frequency: 0.75,
+                octaves: 2,
+            },
+            TileKind::Bridge,
+        ];
+        let columns = (0..16).map(|c| kinds[c / 4]).collect();
+        let tiers = (0..16).map(|c| [0.25, 0.5, 0.75, 1.0][c % 4]).collect();
+        Self {
+            tile: 8.0,
+            tile_y: 4.0,
+            column_tier: Some(tiers),
+            feature_band: None,
+            rows: 4,
+            columns,
+            ..Self::stage1()
+        }
+    }
+
+    /// The payload success track (reference §9.5): one row of 12 m × 4 m tiles, the 16
+    /// conditions, features only in the band 2.0–4.5 m ahead of the tile centre.
+    pub fn success_track() -> Self {
+        let mut g = Self::eval_lanes();
+        g.columns[..4].fill(TileKind::SlopeRidge {
+            start: 2.0,
+            plateau: 0.5,
+        });
+        Self {
+            tile: 12.0,
+            rows: 1,
+            feature_band: Some((2.0, 4.5)),
+            ..g
+        }
+    }
+
+    /// The tier of tile `(row, col)`: the column's fixed tier on evaluation grids, else the
+    /// row difficulty.
+    pub fn tier(&self, row: usize, col: usize) -> f32 {
+        match &self.column_tier {
+            Some(t) => t[col],
+            None => self.difficulty(row),
         }
     }
 
@@ -301,16 +371,16 @@ impl TerrainGrid {
 
     /// World `(x, y)` of the centre of tile `(row, col)`. The grid is centred on the origin.
     pub fn tile_centre(&self, row: usize, col: usize) -> (f32, f32) {
-        let (w, h) = (self.rows as f32 * self.tile, self.columns.len() as f32 * self.tile);
+        let (w, h) = (self.rows as f32 * self.tile, self.columns.len() as f32 * self.tile_y);
         (
             -w / 2.0 + (row as f32 + 0.5) * self.tile,
-            -h / 2.0 + (col as f32 + 0.5) * self.tile,
+            -h / 2.0 + (col as f32 + 0.5) * self.tile_y,
         )
     }
 
     /// Builds the height map.
     pub fn build(&self) -> HeightMap {
-        let (w, h) = (self.rows as f32 * self.tile, self.columns.len() as f32 * self.tile);
+        let (w, h) = (self.rows as f32 * self.tile, self.columns.len() as f32 * self.tile_y);
         let nx = ((w + 2.0 * self.border) / self.res).round() as usize + 1;
         let ny = ((h + 2.0 * self.border) / self.res).round() as usize + 1;
         let (x0, y0) = (-w / 2.0 - self.border, -h / 2.0 - self.border);
@@ -318,22 +388,20 @@ impl TerrainGrid {
         for iy in 0..ny {
             for ix in 0..nx {
                 let (x, y) = (x0 + ix as f32 * self.res, y0 + iy as f32 * self.res);
-                let (gx, gy) = ((x + w / 2.0) / self.tile, (y + h / 2.0) / self.tile);
+                let (gx, gy) = ((x + w / 2.0) / self.tile, (y + h / 2.0) / self.tile_y);
                 if gx < 0.0 || gy < 0.0 || gx >= self.rows as f32 || gy >= self.columns.len() as f32 {
                     continue;
                 }
                 let (row, col) = (gx as usize, gy as usize);
                 let (cx, cy) = self.tile_centre(row, col);
                 let kind = self.columns[col];
-                let v = tile_height(
-                    kind,
-                    self.difficulty(row),
-                    x - cx,
-                    y - cy,
-                    self.tile,
-                    self.res,
-                    self.seed,
-                );
+                if let Some((a, b)) = self.feature_band
+                    && !(a..b).contains(&(x - cx))
+                {
+                    continue;
+                }
+                let s = self.tier(row, col);
+                let v = tile_height(kind, s, x - cx, y - cy, self.tile, self.tile_y, self.res, self.seed);
                 // quantise to the 5 mm vertical step of the authors' height fields
                 map.h[iy * nx + ix] = (v / 0.005).round() * 0.005;
             }
@@ -362,12 +430,19 @@ mod tests {
 
     #[test]
     fn tiles_scale_with_difficulty_and_fade_at_edges() {
-        let k = TileKind::SlopeRidge;
-        assert!((tile_height(k, 1.0, 2.0, 0.0, 8.0, 0.1, 0) - 0.30).abs() < 1e-6);
-        assert!((tile_height(k, 0.5, 2.0, 0.0, 8.0, 0.1, 0) - 0.15).abs() < 1e-6);
-        assert!((tile_height(TileKind::Bridge, 1.0, 0.0, 3.99, 8.0, 0.1, 0) - 0.25 * 0.04).abs() < 1e-6);
+        let k = TileKind::SlopeRidge {
+            start: 1.0,
+            plateau: 0.4,
+        };
+        assert!((tile_height(k, 1.0, 2.2, 0.0, 8.0, 8.0, 0.1, 0) - 0.30).abs() < 1e-6);
+        assert!((tile_height(k, 0.5, 2.2, 0.0, 8.0, 8.0, 0.1, 0) - 0.15).abs() < 1e-6);
+        assert!(
+            (tile_height(k, 1.0, 1.5, 0.0, 8.0, 8.0, 0.1, 0) - 0.15).abs() < 1e-6,
+            "half-way up the ramp"
+        );
+        assert!((tile_height(TileKind::Bridge, 1.0, 0.0, 3.99, 8.0, 8.0, 0.1, 0) - 0.25 * 0.04).abs() < 1e-6);
         assert_eq!(
-            tile_height(TileKind::Bridge, 1.0, 3.99, 1.0, 8.0, 0.1, 0),
+            tile_height(TileKind::Bridge, 1.0, 3.99, 1.0, 8.0, 8.0, 0.1, 0),
             0.25,
             "bridge is continuous along x"
         );
@@ -377,10 +452,43 @@ mod tests {
             octaves: 2,
         };
         for i in 0..50 {
-            let v = tile_height(p, 1.0, -3.0 + i as f32 * 0.1, 0.3, 8.0, 0.1, 42);
+            let v = tile_height(p, 1.0, -3.0 + i as f32 * 0.1, 0.3, 8.0, 8.0, 0.1, 42);
             assert!((0.0..=0.1).contains(&v));
         }
-        assert_eq!(tile_height(p, 1.0, 4.0, 0.0, 8.0, 0.1, 42), 0.0);
+        assert_eq!(tile_height(p, 1.0, 4.0, 0.0, 8.0, 8.0, 0.1, 42), 0.0);
+    }
+
+    #[test]
+    fn evaluation_lanes_and_success_track() {
+        let g = TerrainGrid::eval_lanes();
+        let m = g.build();
+        // slope at tier 100 %: peak 0.30 m 2.2 m ahead of the tile centre; tier 25 %: 0.075 m
+        let (cx, cy) = g.tile_centre(0, 3);
+        assert!(
+            (m.height_at(cx + 2.2, cy) - 0.30).abs() < 0.006,
+            "{}",
+            m.height_at(cx + 2.2, cy)
+        );
+        let (cx, cy) = g.tile_centre(0, 0);
+        assert!((m.height_at(cx + 2.2, cy) - 0.075).abs() < 0.006);
+        // bridge at tier 50 %: +y half raised 0.125 m, -y half at 0
+        let (cx, cy) = g.tile_centre(2, 13);
+        assert!((m.height_at(cx, cy + 1.0) - 0.125).abs() < 0.006 && m.height_at(cx, cy - 1.0).abs() < 1e-6);
+        // bumps at tier 100 %: 0.12 m blocks centred 0.5 m ahead
+        let (cx, cy) = g.tile_centre(0, 7);
+        assert!((m.height_at(cx + 0.5, cy) - 0.12).abs() < 0.006 && m.height_at(cx + 1.0, cy).abs() < 1e-6);
+        let s = TerrainGrid::success_track();
+        let sm = s.build();
+        let (cx, cy) = s.tile_centre(0, 3);
+        assert_eq!(sm.height_at(cx + 1.5, cy), 0.0, "flat entry");
+        assert!(
+            (sm.height_at(cx + 3.25, cy) - 0.30).abs() < 0.006,
+            "plateau 3.0–3.5 m ahead"
+        );
+        let (cx, cy) = s.tile_centre(0, 15);
+        assert!(
+            sm.height_at(cx + 1.0, cy + 1.0).abs() < 1e-6 && (sm.height_at(cx + 3.0, cy + 1.0) - 0.25).abs() < 0.006
+        );
     }
 
     #[test]
