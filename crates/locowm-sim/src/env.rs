@@ -77,6 +77,32 @@ fn rotate_inv(q: Rotation, v: Vector) -> [f32; 3] {
     (q.inverse() * v).to_array()
 }
 
+/// Pushes one frame of a term into its (policy, critic) histories: sanitised, then uniform
+/// noise for the policy copy only, then scaled. At most 16 values.
+fn push_noisy(
+    h: &mut (History, History),
+    values: &[f32],
+    (noise, clip, scale): (f32, f32, f32),
+    noisy: bool,
+    rng: &mut EnvRng,
+    fresh: bool,
+) {
+    let (mut clean, mut with_noise) = ([0.0f32; 16], [0.0f32; 16]);
+    for (k, &x) in values.iter().enumerate() {
+        let c = sanitize(x, clip);
+        let e = if noisy && noise > 0.0 {
+            rng.random_range(-noise..noise)
+        } else {
+            0.0
+        };
+        clean[k] = c * scale;
+        with_noise[k] = (c + e) * scale;
+    }
+    let n = values.len();
+    h.0.push(&with_noise[..n], fresh);
+    h.1.push(&clean[..n], fresh);
+}
+
 /// Terrain shared by every environment.
 #[derive(Debug)]
 struct TerrainSetup {
@@ -855,38 +881,16 @@ impl Env {
         }
         let noise = ctx.cfg.randomization.observation_noise;
         let rng = &mut self.rng;
-        let mut noisy = |x: f32, n: f32, clip: f32, scale: f32| -> (f32, f32) {
-            let clean = sanitize(x, clip);
-            let e = if noise && n > 0.0 { rng.random_range(-n..n) } else { 0.0 };
-            (clean * scale, (clean + e) * scale)
-        };
         let ang = rotate_inv(rot, w);
         let grav = rotate_inv(rot, Vector::new(0.0, 0.0, -1.0));
-        let mut f3 = ([0.0f32; 3], [0.0f32; 3]);
         let cmd: [f32; 3] = std::array::from_fn(|k| sanitize(self.command[k], 10.0));
         self.h_cmd.push(&cmd, fresh);
-        for k in 0..3 {
-            (f3.0[k], f3.1[k]) = noisy(ang[k], 0.2, 100.0, 0.25);
-        }
-        self.h_ang.0.push(&f3.1, fresh);
-        self.h_ang.1.push(&f3.0, fresh);
-        for k in 0..3 {
-            (f3.0[k], f3.1[k]) = noisy(grav[k], 0.05, 1.0, 1.0);
-        }
-        self.h_grav.0.push(&f3.1, fresh);
-        self.h_grav.1.push(&f3.0, fresh);
-        let mut f16 = ([0.0f32; 16], [0.0f32; 16]);
-        for k in 0..16 {
-            let rel = if k < 12 { q[k] - q0[k] } else { 0.0 };
-            (f16.0[k], f16.1[k]) = noisy(rel, 0.01, 10.0, 1.0);
-        }
-        self.h_jpos.0.push(&f16.1, fresh);
-        self.h_jpos.1.push(&f16.0, fresh);
-        for k in 0..16 {
-            (f16.0[k], f16.1[k]) = noisy(qd[k], 1.5, 1000.0, 0.05);
-        }
-        self.h_jvel.0.push(&f16.1, fresh);
-        self.h_jvel.1.push(&f16.0, fresh);
+        let rel: [f32; 16] = std::array::from_fn(|k| if k < 12 { q[k] - q0[k] } else { 0.0 });
+        // (noise ±, sanitiser clip, scale) per term (reference §3.1); noise before scaling
+        push_noisy(&mut self.h_ang, &ang, (0.2, 100.0, 0.25), noise, rng, fresh);
+        push_noisy(&mut self.h_grav, &grav, (0.05, 1.0, 1.0), noise, rng, fresh);
+        push_noisy(&mut self.h_jpos, &rel, (0.01, 10.0, 1.0), noise, rng, fresh);
+        push_noisy(&mut self.h_jvel, &qd, (1.5, 1000.0, 0.05), noise, rng, fresh);
         let last: [f32; 16] = std::array::from_fn(|k| sanitize(self.action[k], 100.0));
 
         let mut at = 0;
