@@ -214,6 +214,8 @@ pub struct World {
     pub kd: [f32; 16],
     mass: f32,
     payload: Option<(RigidBodyHandle, PayloadConfig)>,
+    /// Reused displacement buffer, so a reset inside `step` allocates nothing.
+    disp: Vec<f32>,
 }
 
 impl std::fmt::Debug for World {
@@ -348,6 +350,7 @@ impl World {
             act,
             mass,
             payload: None,
+            disp: Vec::new(),
         };
         w.configure_motors();
         let q0 = w.act.q0;
@@ -389,13 +392,14 @@ impl World {
     pub fn set_joint_state(&mut self, q: &[f32; 16], qd: &[f32; 16]) {
         let (ids, dof) = (self.link_ids, self.dof);
         let mb = self.multibody_joints.get_multibody_mut(self.mb).unwrap();
-        let n = mb.ndofs();
-        let mut disp = vec![0.0f32; n];
+        let disp = &mut self.disp;
+        disp.clear();
+        disp.resize(mb.ndofs(), 0.0);
         for k in 0..16 {
             let cur = mb.link(ids[k]).unwrap().joint().coords()[3];
             disp[dof[k]] = q[k] - cur;
         }
-        mb.apply_displacements(&disp);
+        mb.apply_displacements(disp);
         let mut v = mb.generalized_velocity_mut();
         for k in 0..16 {
             v[dof[k]] = qd[k];
