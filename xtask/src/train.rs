@@ -152,6 +152,10 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut recorded = vec![0.0f32; steps * n * 9];
     let mut pred: Vec<f32> = Vec::new();
     let csv_path = out.join("log.csv");
+    if resume {
+        // Rows written after the last checkpoint belong to iterations that will run again.
+        truncate_log(&csv_path, runner.iteration)?;
+    }
     let mut csv = std::fs::OpenOptions::new().create(true).append(true).open(&csv_path)?;
     if csv.metadata()?.len() == 0 {
         writeln!(
@@ -209,6 +213,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         bar.set_message(log.summary());
         if runner.iteration % profile.run.save_every == 0 || runner.iteration == profile.run.iterations {
             csv.flush()?;
+            write_log_mcap(&csv_path, &out.join("log.mcap"))?;
             runner.save(&ckpt)?;
             runner.ac.actor.save(&out.join("actor.safetensors"))?;
             wm.save(&wm_path)?;
@@ -257,4 +262,115 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         ckpt.display()
     );
     Ok(())
+}
+
+/// Keeps the CSV header and the rows of iterations `1..=iteration`; written atomically.
+fn truncate_log(csv_path: &Path, iteration: u64) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(csv_path) else {
+        return Ok(());
+    };
+    let mut kept = String::new();
+    for (k, line) in text.lines().enumerate() {
+        let it: Option<u64> = line.split(',').next().and_then(|f| f.parse().ok());
+        if k == 0 || it.is_some_and(|i| i <= iteration) {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    atomic_write(csv_path, kept.as_bytes())?;
+    Ok(())
+}
+
+/// Re-exports the whole CSV training log as MCAP (topic `/locowm/train`, one JSON message per
+/// iteration, log time = iteration seconds), so Foxglove and the Python `mcap` reader can plot
+/// it. Regenerated from the CSV at each checkpoint, which keeps it consistent across resumes.
+pub(crate) fn write_log_mcap(csv_path: &Path, out: &Path) -> Result<usize> {
+    let text = std::fs::read_to_string(csv_path).with_context(|| format!("reading {}", csv_path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .with_context(|| format!("{}: empty log", csv_path.display()))?
+        .split(',')
+        .collect();
+    let props: serde_json::Map<String, serde_json::Value> = header
+        .iter()
+        .map(|h| (h.to_string(), serde_json::json!({"type": "number"})))
+        .collect();
+    let schema = serde_json::json!({"title": "locowm.TrainIteration", "type": "object", "properties": props});
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let mut w = mcap::WriteOptions::new().compression(None).create(&mut buf)?;
+    let sid = w.add_schema("locowm.TrainIteration", "jsonschema", schema.to_string().as_bytes())?;
+    let cid = w.add_channel(sid, "/locowm/train", "json", &std::collections::BTreeMap::new())?;
+    let mut n = 0;
+    for (row, line) in lines.enumerate() {
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != header.len() {
+            bail!(
+                "{}: row {}: {} fields, header has {}",
+                csv_path.display(),
+                row + 2,
+                fields.len(),
+                header.len()
+            );
+        }
+        let mut msg = serde_json::Map::new();
+        for (h, f) in header.iter().zip(&fields) {
+            let v: f64 = f
+                .parse()
+                .with_context(|| format!("{}: row {}: field {h}: not a number", csv_path.display(), row + 2))?;
+            msg.insert(h.to_string(), serde_json::json!(v));
+        }
+        let it = msg
+            .get("iteration")
+            .and_then(|v| v.as_f64())
+            .unwrap_or(row as f64 + 1.0);
+        let ns = (it * 1e9) as u64;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: row as u32,
+                log_time: ns,
+                publish_time: ns,
+            },
+            serde_json::Value::Object(msg).to_string().as_bytes(),
+        )?;
+        n += 1;
+    }
+    w.finish()?;
+    drop(w);
+    atomic_write(out, buf.get_ref())?;
+    Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resume_truncates_the_log_and_mcap_mirrors_it() {
+        let dir = std::env::temp_dir().join(format!("locowm-trainlog-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = dir.join("log.csv");
+        std::fs::write(&csv, "iteration,mean_return\n1,0.5\n2,0.75\n3,1.5\n").unwrap();
+        truncate_log(&csv, 2).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&csv).unwrap(),
+            "iteration,mean_return\n1,0.5\n2,0.75\n"
+        );
+        let mcap_path = dir.join("log.mcap");
+        assert_eq!(write_log_mcap(&csv, &mcap_path).unwrap(), 2);
+        let bytes = std::fs::read(&mcap_path).unwrap();
+        let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .collect::<Result<Vec<_>, _>>()
+            .unwrap();
+        assert_eq!(msgs.len(), 2);
+        assert_eq!(msgs[1].channel.topic, "/locowm/train");
+        assert_eq!(msgs[1].log_time, 2_000_000_000);
+        let v: serde_json::Value = serde_json::from_slice(&msgs[1].data).unwrap();
+        assert_eq!(v["mean_return"], 0.75);
+        std::fs::write(&csv, "iteration,mean_return\n1,abc\n").unwrap();
+        let e = write_log_mcap(&csv, &mcap_path).unwrap_err().to_string();
+        assert!(e.contains("mean_return"), "{e}");
+    }
 }

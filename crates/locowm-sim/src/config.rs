@@ -114,6 +114,8 @@ pub struct EnvConfig {
     pub wheel_shape: crate::WheelShape,
     /// Speculative-contact margin, m (see `PhysicsConfig::prediction_distance`).
     pub prediction_distance: f32,
+    /// Friction in rapier's biased pass (see `PhysicsConfig::friction_in_bias_pass`).
+    pub friction_in_bias_pass: bool,
     /// Episode length, s.
     pub episode_s: f32,
     /// Randomisation switches.
@@ -139,6 +141,7 @@ impl Default for EnvConfig {
             solver_iterations: 1,
             wheel_shape: crate::WheelShape::Cylinder,
             prediction_distance: 0.005,
+            friction_in_bias_pass: true,
             episode_s: 20.0,
             randomization: Randomization::default(),
             rewards: BTreeMap::new(),

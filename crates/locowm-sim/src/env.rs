@@ -212,6 +212,25 @@ struct Env {
     truncated: bool,
     finished: Option<FinishedEpisode>,
     nonfinite: bool,
+    /// Base or hip touched the ground in the last step (> 1 N), whatever the task.
+    fell: bool,
+}
+
+/// Plain-array kinematics of one environment's base, for evaluation and logging.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BaseKinematics {
+    /// Base origin, world frame, m.
+    pub position: [f32; 3],
+    /// Base orientation quaternion `[x, y, z, w]`.
+    pub orientation_xyzw: [f32; 4],
+    /// COM linear velocity, world frame, m/s.
+    pub linear_velocity: [f32; 3],
+    /// Angular velocity, world frame, rad/s.
+    pub angular_velocity: [f32; 3],
+    /// COM linear acceleration over the last physics step, world frame, m/s² (no gravity term).
+    pub linear_acceleration: [f32; 3],
+    /// Linear velocity in the base frame, m/s.
+    pub linear_velocity_body: [f32; 3],
 }
 
 /// `num_envs` Go2-W environments stepped in parallel.
@@ -277,6 +296,7 @@ impl Go2wVecEnv {
             solver_iterations: cfg.solver_iterations,
             wheel_shape: cfg.wheel_shape,
             prediction_distance: cfg.prediction_distance,
+            friction_in_bias_pass: cfg.friction_in_bias_pass,
             ..Default::default()
         };
         let dt = cfg.control_dt();
@@ -334,6 +354,7 @@ impl Go2wVecEnv {
                     truncated: false,
                     finished: None,
                     nonfinite: false,
+                    fell: false,
                 }
             })
             .collect();
@@ -532,6 +553,83 @@ impl Go2wVecEnv {
     pub fn command(&self, i: usize) -> [f32; 3] {
         self.envs[i].command
     }
+
+    /// Base kinematics of environment `i` as plain arrays.
+    pub fn base_kinematics(&self, i: usize) -> BaseKinematics {
+        let e = &self.envs[i];
+        let pose = e.world.base_pose();
+        let (v, w) = e.world.base_velocity();
+        let vb = rotate_inv(pose.rotation, v);
+        BaseKinematics {
+            position: pose.translation.to_array(),
+            orientation_xyzw: pose.rotation.to_array(),
+            linear_velocity: v.to_array(),
+            angular_velocity: w.to_array(),
+            linear_acceleration: e.lin_acc_w.to_array(),
+            linear_velocity_body: vb,
+        }
+    }
+
+    /// Relief under environment `i`'s height scan: max − min of the terrain height at the
+    /// 17 × 11 scan points (1.6 m × 1.0 m, yaw-aligned, unclamped), m. The evaluation gates its
+    /// metrics on this exceeding 0.015 m (reference §11).
+    pub fn scan_relief(&self, i: usize) -> f32 {
+        let pose = self.envs[i].world.base_pose();
+        let fwd = pose.rotation * Vector::X;
+        let (ys, yc) = fwd.y.atan2(fwd.x).sin_cos();
+        let map = &self.terrain.map;
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for ix in 0..17 {
+            for iy in 0..11 {
+                let (dx, dy) = (-0.8 + 0.1 * ix as f32, -0.5 + 0.1 * iy as f32);
+                let h = map.height_at(
+                    pose.translation.x + yc * dx - ys * dy,
+                    pose.translation.y + ys * dx + yc * dy,
+                );
+                if h.is_finite() {
+                    lo = lo.min(h);
+                    hi = hi.max(h);
+                }
+            }
+        }
+        if hi >= lo { hi - lo } else { 0.0 }
+    }
+
+    /// Whether environment `i`'s base or a hip touched the ground (> 1 N) in its last step.
+    /// Locomotion terminates on this; transport and evaluation do not, so they read it here.
+    pub fn fallen(&self, i: usize) -> bool {
+        self.envs[i].fell
+    }
+
+    /// Spawn point `(x, y, z)` of environment `i` (its tile centre; z = ground height there).
+    pub fn origin(&self, i: usize) -> [f32; 3] {
+        let o = self.envs[i].origin;
+        [o.x, o.y, o.z]
+    }
+
+    /// Terrain column (evaluation condition) of environment `i`.
+    pub fn column(&self, i: usize) -> usize {
+        self.envs[i].origin.col
+    }
+
+    /// Control steps since environment `i`'s episode began.
+    pub fn episode_step(&self, i: usize) -> u32 {
+        self.envs[i].step
+    }
+
+    /// Starts a new episode in environment `i` now (evaluation protocols that end a trial
+    /// on their own criterion). Its random stream continues, so runs stay deterministic.
+    pub fn reset_env(&mut self, i: usize) {
+        let cd = self.critic_dim();
+        let (ctx, envs) = self.split();
+        let e = &mut envs[i];
+        e.reset(&ctx);
+        e.fell = false;
+        e.payload_flags = (false, false);
+        e.observe(&ctx, true);
+        self.obs[i * POLICY_OBS..(i + 1) * POLICY_OBS].copy_from_slice(&self.envs[i].obs);
+        self.critic[i * cd..(i + 1) * cd].copy_from_slice(&self.envs[i].critic);
+    }
 }
 
 /// Read-only context shared by all environments during a step.
@@ -710,6 +808,7 @@ impl Env {
             (pose.translation.x - cx).abs() > sx / 2.0 - 3.0 || (pose.translation.y - cy).abs() > sy / 2.0 - 3.0;
         let time_out = self.step >= self.episode_steps;
         let fell = ctx.cfg.task == Task::Locomotion && (contacts[0] > 1.0 || (0..4).any(|l| contacts[1 + 3 * l] > 1.0));
+        self.fell = contacts[0] > 1.0 || (0..4).any(|l| contacts[1 + 3 * l] > 1.0);
         self.terminated = fell;
         self.truncated = !fell && (time_out || out_of_bounds);
 

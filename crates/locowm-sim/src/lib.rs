@@ -19,8 +19,8 @@ mod world;
 
 pub use config::{EnvConfig, Randomization, Task, TerrainChoice};
 pub use env::{
-    ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY, POLICY_OBS, PushEvent,
-    SCAN_POINTS, StepInfo, StepOutput, WM_TARGET, lowpass_alpha,
+    ACTIONS, BaseKinematics, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY,
+    POLICY_OBS, PushEvent, SCAN_POINTS, StepInfo, StepOutput, WM_TARGET, lowpass_alpha,
 };
 pub use world::{
     Actuation, Ground, PLATFORM_TOP_Z, PayloadConfig, PayloadStatus, PhysicsConfig, RobotModel, WheelShape, World,

@@ -57,6 +57,11 @@ pub struct PhysicsConfig {
     /// near the ground test many height-field triangles; 0.005 (one physics step at 1 m/s)
     /// is 1.4× faster on rough ground and keeps the physics tests passing, 0.002 does not.
     pub prediction_distance: f32,
+    /// Solve friction in rapier's biased pass too (rapier's default is off). With one
+    /// solver iteration and friction only in the relax pass, wheel contacts creep
+    /// sideways under a standing robot: the hips splay by 0.5 rad within 14 s while MuJoCo
+    /// holds them within 0.02 rad. On, the stance holds (see docs/decisions.md).
+    pub friction_in_bias_pass: bool,
 }
 
 /// How wheels collide. The URDF says cylinder (r 0.086 m, width 0.045 m); a ball of the
@@ -80,6 +85,7 @@ impl Default for PhysicsConfig {
             ground_friction: 1.0,
             wheel_shape: WheelShape::Cylinder,
             prediction_distance: 0.005,
+            friction_in_bias_pass: true,
         }
     }
 }
@@ -324,6 +330,7 @@ impl World {
         };
         params.num_solver_iterations = physics.solver_iterations;
         params.max_ccd_substeps = 0;
+        params.friction_in_bias_pass = physics.friction_in_bias_pass;
         params.normalized_prediction_distance = physics.prediction_distance;
         let mut w = Self {
             pipeline: PhysicsPipeline::new(),

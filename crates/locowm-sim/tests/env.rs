@@ -55,7 +55,11 @@ fn zero_actions_stand_still_on_flat_ground() {
     // projected gravity (newest frame of term 3) is straight down; no noise in this config
     let obs = e.observations().0;
     let g = &obs[18 + 18 + 15..18 + 18 + 18];
-    assert!((g[2] + 1.0).abs() < 1e-3 && g[0].abs() < 0.02, "{g:?}");
+    // MuJoCo stands at −1.97° pitch (g_x ≈ 0.034); allow up to 3°
+    assert!(
+        (g[2] + 1.0).abs() < 2e-3 && g[0].abs() < 0.05 && g[1].abs() < 0.02,
+        "{g:?}"
+    );
     // wm target: projected gravity last
     let wm = &e.step(&zeros).info.wm_target[..9];
     assert!((wm[8] + 1.0).abs() < 1e-3);

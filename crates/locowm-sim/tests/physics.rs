@@ -62,10 +62,38 @@ fn stands_at_the_default_pose() {
     assert!((0.38..=0.39).contains(&z1), "stance height {z1}");
     assert!(((z1 - z0) / 0.5).abs() < 0.01, "drift {} m/s", (z1 - z0) / 0.5);
     let (pitch, roll) = pitch_roll(&w);
-    assert!(pitch.abs() < 0.02 && roll.abs() < 0.02, "pitch {pitch} roll {roll}");
+    // MuJoCo pitches −1.80° at 3 s (bench/python/mujoco_stand.py); within 1° of it, level in roll
+    assert!(
+        (pitch.to_degrees() + 1.80).abs() < 1.0 && roll.abs() < 0.02,
+        "pitch {pitch} roll {roll}"
+    );
 }
 
 /// Standing still, the ground carries the whole weight: Σ wheel normal force = m·g ± 2 %.
+/// Standing for 15 s with zero action. MuJoCo 4.0.1 on the same URDF, gains and 5 ms step
+/// (`bench/python/mujoco_stand.py`): base 0.3825 m, pitch −1.97°, hips within ±0.043 rad at
+/// 15 s. With friction solved only in rapier's relax pass and one solver iteration, the
+/// wheels crept sideways and the front hips splayed to ±0.5 rad (pitch +10°, base 0.35 m):
+/// this test is what caught it.
+#[test]
+fn keeps_its_stance_for_15_seconds() {
+    let mut w = standing_world();
+    settle(&mut w, 15.0);
+    let (q, _) = w.joint_state();
+    let z = w.base_pose().translation.z;
+    let (pitch, roll) = pitch_roll(&w);
+    assert!((0.375..0.395).contains(&z), "height {z}");
+    assert!(
+        pitch.abs() < 3f32.to_radians() && roll.abs() < 1f32.to_radians(),
+        "pitch {pitch} roll {roll}"
+    );
+    for leg in 0..4 {
+        assert!(q[3 * leg].abs() < 0.06, "hip {leg} splayed to {} rad", q[3 * leg]);
+    }
+    let (v, _) = w.base_velocity();
+    assert!(v.length() < 0.01, "still moving at {v:?}");
+}
+
 #[test]
 fn wheels_carry_the_weight() {
     let mut w = standing_world();

@@ -1,0 +1,51 @@
+"""Peer check: the Go2-W standing with zero action (leg targets q0, wheel speed 0) in MuJoCo,
+with the same gains, limits and time step as locowm-sim. Prints base pose and hip angles over
+time, to compare with `cargo test -p locowm-sim --test physics stand_still_long -- --nocapture`.
+
+usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds]
+"""
+import sys
+import numpy as np
+import mujoco
+
+urdf = sys.argv[1] if len(sys.argv) > 1 else "assets/go2w.urdf"
+seconds = float(sys.argv[2]) if len(sys.argv) > 2 else 15.0
+spec = mujoco.MjSpec.from_file(urdf)
+spec.option.timestep = 0.005
+spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+base = spec.worldbody.first_body()
+base.add_freejoint()
+spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[50, 50, 0.1], friction=[1.0, 0.005, 0.0001])
+legs = ["FR", "FL", "RR", "RL"]
+joints = [f"{l}_{j}_joint" for l in legs for j in ["hip", "thigh", "calf"]] + [f"{l}_foot_joint" for l in legs]
+q0 = np.array([0.0, 0.8, -1.5] * 4 + [0.0] * 4)
+for k, j in enumerate(joints):
+    a = spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    a.forcelimited = True
+    a.forcerange = [-23.5, 23.5]
+    kp, kd = (50.0, 1.0) if k < 12 else (0.0, 0.5)
+    gain = kp if k < 12 else kd  # position servo: kp·(u − q) − kd·q̇; velocity servo: kd·(u − q̇)
+    a.gainprm = [gain] + [0.0] * 9
+    a.biasprm = [0.0, -kp, -kd] + [0.0] * 7
+    a.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+m = spec.compile()
+# no self-collision, as in locowm-sim: robot geoms collide with the floor only
+floor = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE][0]
+for g in range(m.ngeom):
+    m.geom_contype[g], m.geom_conaffinity[g] = (0, 1) if g == floor else (1, 0)
+d = mujoco.MjData(m)
+d.qpos[2] = 0.4975
+for k, j in enumerate(joints):
+    d.qpos[m.jnt_qposadr[m.joint(j).id]] = q0[k]
+d.ctrl[:12] = q0[:12]
+d.ctrl[12:] = 0.0
+assert abs(m.actuator_gainprm[0, 0] - 50.0) < 1e-9 and abs(m.actuator_biasprm[12, 2] + 0.5) < 1e-9
+print(f"mass {sum(m.body_mass):.3f} kg")
+steps = int(seconds / 0.005)
+for s in range(steps + 1):
+    if s % 300 == 0:
+        w, x, y, z = d.qpos[3:7]
+        pitch = np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1, 1)))
+        hips = [d.qpos[m.jnt_qposadr[m.joint(f"{l}_hip_joint").id]] for l in legs]
+        print(f"t {s*0.005:5.1f} x {d.qpos[0]:+.4f} z {d.qpos[2]:.4f} pitch {pitch:+.2f} hips {np.round(hips, 3)}")
+    mujoco.mj_step(m, d)
