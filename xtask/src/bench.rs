@@ -193,22 +193,22 @@ fn bench_sim(as_json: bool, steps: usize) -> Result<()> {
     let model = RobotModel::load(&default_urdf())?;
     let all = rayon::current_num_threads();
     let mut cases = Vec::new();
-    // The four required cases, then the 64-env rough case with rapier's default friction
-    // (relax pass only) as the baseline the friction setting is compared against.
+    // The four required cases, then the 64-env rough case with rapier's default of one PGS
+    // iteration as the baseline the solver setting is compared against.
     let mut plan = Vec::new();
     for (envs, threads) in [(1usize, 1usize), (64, all)] {
         for (terrain, choice) in [("flat", TerrainChoice::Flat), ("rough", TerrainChoice::Rough)] {
-            plan.push((envs, threads, terrain, choice, true));
+            plan.push((envs, threads, terrain, choice, 2usize));
         }
     }
-    plan.push((64, all, "rough", TerrainChoice::Rough, false));
-    for (envs, threads, terrain, choice, fbias) in plan {
+    plan.push((64, all, "rough", TerrainChoice::Rough, 1));
+    for (envs, threads, terrain, choice, pgs) in plan {
         {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
             let rate = pool.install(|| {
                 let cfg = EnvConfig {
                     terrain: choice,
-                    friction_in_bias_pass: fbias,
+                    pgs_iterations: pgs,
                     ..Default::default()
                 };
                 let mut env = Go2wVecEnv::new(cfg, model.clone(), envs);
@@ -232,13 +232,13 @@ fn bench_sim(as_json: bool, steps: usize) -> Result<()> {
                     .collect();
                 median(reps)
             });
-            let name = format!("{envs}env_{terrain}{}", if fbias { "" } else { "_relax_friction" });
+            let name = format!("{envs}env_{terrain}{}", if pgs == 2 { "" } else { "_pgs1" });
             if !as_json {
                 eprintln!("{name:>28}, {threads} threads: {rate:>8.0} control steps/s");
             }
             cases.push(
                 json!({"name": name, "envs": envs, "threads": threads, "terrain": terrain,
-                              "friction_in_bias_pass": fbias, "control_steps_per_s": rate}),
+                              "pgs_iterations": pgs, "control_steps_per_s": rate}),
             );
         }
     }

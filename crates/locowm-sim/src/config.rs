@@ -116,6 +116,8 @@ pub struct EnvConfig {
     pub prediction_distance: f32,
     /// Friction in rapier's biased pass (see `PhysicsConfig::friction_in_bias_pass`).
     pub friction_in_bias_pass: bool,
+    /// PGS iterations per solver iteration (see `PhysicsConfig::pgs_iterations`).
+    pub pgs_iterations: usize,
     /// Episode length, s.
     pub episode_s: f32,
     /// Randomisation switches.
@@ -141,7 +143,8 @@ impl Default for EnvConfig {
             solver_iterations: 1,
             wheel_shape: crate::WheelShape::Cylinder,
             prediction_distance: 0.005,
-            friction_in_bias_pass: true,
+            friction_in_bias_pass: false,
+            pgs_iterations: 2,
             episode_s: 20.0,
             randomization: Randomization::default(),
             rewards: BTreeMap::new(),
@@ -203,6 +206,9 @@ impl EnvConfig {
         }
         if self.solver_iterations == 0 {
             return bad("solver_iterations", "must be at least 1");
+        }
+        if !(1..=16).contains(&self.pgs_iterations) {
+            return bad("pgs_iterations", "must be in 1..=16");
         }
         if !(self.prediction_distance > 0.0 && self.prediction_distance < 0.1) {
             return bad("prediction_distance", "must be in (0, 0.1) m");

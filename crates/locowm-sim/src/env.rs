@@ -297,6 +297,7 @@ impl Go2wVecEnv {
             wheel_shape: cfg.wheel_shape,
             prediction_distance: cfg.prediction_distance,
             friction_in_bias_pass: cfg.friction_in_bias_pass,
+            pgs_iterations: cfg.pgs_iterations,
             ..Default::default()
         };
         let dt = cfg.control_dt();

@@ -57,11 +57,15 @@ pub struct PhysicsConfig {
     /// near the ground test many height-field triangles; 0.005 (one physics step at 1 m/s)
     /// is 1.4× faster on rough ground and keeps the physics tests passing, 0.002 does not.
     pub prediction_distance: f32,
-    /// Solve friction in rapier's biased pass too (rapier's default is off). With one
-    /// solver iteration and friction only in the relax pass, wheel contacts creep
-    /// sideways under a standing robot: the hips splay by 0.5 rad within 14 s while MuJoCo
-    /// holds them within 0.02 rad. On, the stance holds (see docs/decisions.md).
+    /// Solve friction in rapier's biased pass too (rapier's default: off). It stops the
+    /// wheel creep below, but it pumps energy into the payload's contact: payloads topple
+    /// on landing. Off by default; kept as an option for the record (docs/decisions.md).
     pub friction_in_bias_pass: bool,
+    /// PGS iterations per solver iteration (`num_internal_pgs_iterations`, rapier's default
+    /// 1). With 1 and one solver iteration the wheel contacts creep sideways under a standing
+    /// robot: the front hips splay to ±0.5 rad within 14 s, where MuJoCo holds them within
+    /// ±0.04 rad. 2 holds the stance (±0.012 rad) and keeps payloads upright on landing.
+    pub pgs_iterations: usize,
 }
 
 /// How wheels collide. The URDF says cylinder (r 0.086 m, width 0.045 m); a ball of the
@@ -85,7 +89,8 @@ impl Default for PhysicsConfig {
             ground_friction: 1.0,
             wheel_shape: WheelShape::Cylinder,
             prediction_distance: 0.005,
-            friction_in_bias_pass: true,
+            friction_in_bias_pass: false,
+            pgs_iterations: 2,
         }
     }
 }
@@ -331,6 +336,7 @@ impl World {
         params.num_solver_iterations = physics.solver_iterations;
         params.max_ccd_substeps = 0;
         params.friction_in_bias_pass = physics.friction_in_bias_pass;
+        params.num_internal_pgs_iterations = physics.pgs_iterations;
         params.normalized_prediction_distance = physics.prediction_distance;
         let mut w = Self {
             pipeline: PhysicsPipeline::new(),

@@ -136,6 +136,7 @@ fn recovers_from_a_lateral_push() {
     let mut w = standing_world();
     settle(&mut w, 1.5);
     let z_stance = w.base_pose().translation.z;
+    let (pitch_stance, _) = pitch_roll(&w);
     let mut worst_roll = 0.0f32;
     let mut peak_vy = 0.0f32;
     for i in 0..600 {
@@ -154,9 +155,10 @@ fn recovers_from_a_lateral_push() {
     let (pitch, roll) = pitch_roll(&w);
     let z = w.base_pose().translation.z;
     assert!(worst_roll < 0.5, "rolled {worst_roll} rad during the push");
+    // back to its stance attitude (MuJoCo stands at −1.97° pitch): within 2°, level in roll
     assert!(
-        roll.abs() < 0.05 && pitch.abs() < 0.05,
-        "not level after 3 s: pitch {pitch} roll {roll}"
+        roll.abs() < 0.035 && (pitch - pitch_stance).abs() < 0.035,
+        "not back to stance after 3 s: pitch {pitch} (stance {pitch_stance}) roll {roll}"
     );
     assert!((z - z_stance).abs() < 0.01, "height {z} vs stance {z_stance}");
     let (v, _) = w.base_velocity();
