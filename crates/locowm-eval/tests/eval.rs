@@ -1,42 +1,281 @@
-//! PPO on the simulator through the glue: a tiny smoke run.
+//! Evaluation protocols end to end (smoke, 1 trial per condition), table snapshots and
+//! checkpoint rejection.
 
-use locowm_eval::sim_env::SimEnv;
-use locowm_nn::{DiagGaussian, MlpConfig, Rng, SeedableRng};
-use locowm_ppo::{MlpActorCritic, OnPolicyRunner, PpoConfig};
-use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, TerrainChoice, default_urdf};
+use std::path::{Path, PathBuf};
+
+use locowm_adapter::Controller;
+use locowm_eval::checkpoint::load_controller;
+use locowm_eval::protocol::{EvalOptions, LevelingTrial, SuccessOutcome, SuccessTrial, run_leveling, run_success};
+use locowm_eval::report::{
+    MethodTrials, Report, leveling_csv, leveling_latex, leveling_markdown, leveling_rows, success_csv, success_latex,
+    success_markdown,
+};
+use locowm_nn::{Mlp, MlpConfig, Rng, SeedableRng};
+use locowm_sim::{RobotModel, default_urdf};
+
+/// Holds the default pose with the wheels still: a controller whose outcome is known.
+struct Stand;
+
+impl Controller for Stand {
+    fn obs_dim(&self) -> usize {
+        262
+    }
+    fn action_dim(&self) -> usize {
+        16
+    }
+    fn act(&mut self, _obs: &[f32], _batch: usize, actions: &mut [f32]) {
+        actions.fill(0.0);
+    }
+}
+
+fn one_trial() -> EvalOptions {
+    EvalOptions {
+        trials: 1,
+        ..EvalOptions::default()
+    }
+}
+
+/// A robot that stands still meets known answers. On the bump lanes and the Perlin lanes
+/// from tier 50 % a feature lies under its scan from the start, so every trial is valid
+/// and its tracking error is the whole 1 m/s command. The slope ridge starts 1 m ahead,
+/// beyond the 0.8 m scan, and Perlin at 25 % has less than 1.5 cm of relief under it, so
+/// those have no gated step. Straddling the bridge edge it rolls over onto its low side
+/// within about a second: MuJoCo does the same (`bench/python/mujoco_stand.py assets/go2w.urdf
+/// 1.2 0.0625`: roll 90° at 1.0 s), so the payload is lost there and only there.
+#[test]
+fn leveling_smoke_with_a_standing_robot() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let mut calls = 0;
+    let trials = run_leveling(&mut Stand, model, &one_trial(), &mut |_, _| calls += 1).unwrap();
+    assert_eq!(calls, 900, "ramp 2.5 s + settle 0.5 s + 15 s at 50 Hz");
+    assert_eq!(trials.len(), 16);
+    for t in &trials {
+        let c = t.condition;
+        if c < 4 || c == 8 {
+            assert_eq!(t.gated_steps, 0, "{t:?}");
+            assert!(t.e_track.is_nan() && t.slide_m.is_nan());
+        } else {
+            assert_eq!(t.gated_steps, 750, "{t:?}");
+            assert!((t.e_track - 1.0).abs() < 0.02, "standing still: e_track = 1 m/s, {t:?}");
+        }
+        if c >= 12 {
+            assert!(
+                t.roll_deg[1] > 80.0 && !t.success && t.fell,
+                "rolls over on the bridge: {t:?}"
+            );
+            assert!(t.tipped_at_s < 2.0, "within the first seconds: {t:?}");
+        } else {
+            assert!(t.success && !t.fell && t.tipped_at_s.is_nan(), "{t:?}");
+            if t.gated_steps > 0 {
+                assert!(t.pitch_deg[1] < 3.0 && t.roll_deg[1] < 3.0, "{t:?}");
+                assert!(t.az[1] < 1.0 && t.vz[1] < 0.05, "{t:?}");
+                assert!(t.slide_m < 0.01, "{t:?}");
+            }
+        }
+    }
+    let report = Report {
+        suite: "terrain".into(),
+        options: one_trial(),
+        wall_s: 0.0,
+        methods: vec![MethodTrials {
+            label: "Stand".into(),
+            checkpoint: "-".into(),
+            trials,
+        }],
+    };
+    let (rows, cond) = leveling_rows(&report);
+    assert_eq!((rows.len(), cond.len()), (4, 16));
+    assert_eq!(rows[0].terrain, "Slope");
+    assert_eq!(rows[0].valid, 0);
+    assert_eq!((rows[1].terrain.as_str(), rows[1].valid), ("Bump", 4));
+    assert_eq!((rows[2].terrain.as_str(), rows[2].success_pct), ("Bridge", 0.0));
+}
+
+/// Standing still never reaches 5 m: every trial times out, nothing drops.
+#[test]
+fn success_smoke_with_a_standing_robot() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let trials = run_success(&mut Stand, model, &one_trial(), &mut |_, _| {}).unwrap();
+    assert_eq!(trials.len(), 16);
+    for t in &trials {
+        assert_eq!(t.outcome, SuccessOutcome::Timeout, "{t:?}");
+        assert_eq!(t.ramp_drops, 0);
+        assert!(t.distance_m.abs() < 0.2, "{t:?}");
+    }
+}
 
 #[test]
-fn ppo_runs_on_the_simulator() {
-    let model = RobotModel::load(&default_urdf()).unwrap();
-    let env = SimEnv::new(Go2wVecEnv::new(
-        EnvConfig {
-            terrain: TerrainChoice::Flat,
-            ..Default::default()
-        },
-        model,
-        4,
-    ));
-    let mut rng = Rng::seed_from_u64(0);
-    let ac = MlpActorCritic::new(
-        &MlpConfig::new(&[262, 64, 16]),
-        &MlpConfig::new(&[452, 64, 1]),
-        DiagGaussian::with_std(16, 1.0),
-        &mut rng,
-    );
-    let cfg = PpoConfig {
-        steps_per_env: 8,
-        epochs: 2,
-        minibatches: 2,
-        ..Default::default()
-    };
-    let mut runner = OnPolicyRunner::new(env, ac, cfg, 0);
-    for _ in 0..2 {
-        let log = runner.iterate();
-        assert!(
-            log.update.value_loss.is_finite() && log.update.kl.is_finite(),
-            "{log:?}"
-        );
-        assert_eq!(log.nonfinite_resets, 0);
+fn mismatched_controllers_are_rejected() {
+    struct Wrong;
+    impl Controller for Wrong {
+        fn obs_dim(&self) -> usize {
+            10
+        }
+        fn action_dim(&self) -> usize {
+            16
+        }
+        fn act(&mut self, _: &[f32], _: usize, _: &mut [f32]) {}
     }
-    assert_eq!(runner.env_steps, 2 * 8 * 4);
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let e = run_leveling(&mut Wrong, model, &one_trial(), &mut |_, _| {}).unwrap_err();
+    assert!(e.contains("expected 262→16"), "{e}");
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("locowm-eval-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn checkpoint_directories_are_checked() {
+    let e = load_controller(Path::new("/nonexistent/ckpt")).unwrap_err().to_string();
+    assert!(
+        e.contains("/nonexistent/ckpt") && e.contains("actor.safetensors"),
+        "{e}"
+    );
+
+    let d = tmp("ckpt");
+    let e = load_controller(&d).unwrap_err().to_string();
+    assert!(e.contains("actor.safetensors") && e.contains("missing"), "{e}");
+
+    let mut rng = Rng::seed_from_u64(0);
+    Mlp::new(&MlpConfig::new(&[10, 8, 16]), &mut rng)
+        .save(&d.join("actor.safetensors"))
+        .unwrap();
+    let e = load_controller(&d).unwrap_err().to_string();
+    assert!(e.contains("expected a 262→16 network, found 10→16"), "{e}");
+
+    Mlp::new(&MlpConfig::new(&[262, 8, 16]), &mut rng)
+        .save(&d.join("actor.safetensors"))
+        .unwrap();
+    let c = load_controller(&d).unwrap();
+    assert_eq!(c.label, "Base Policy");
+    std::fs::write(
+        d.join("manifest.json"),
+        r#"{"method": "Mine", "sha256": {"actor.safetensors": "00ff"}}"#,
+    )
+    .unwrap();
+    let e = load_controller(&d).unwrap_err().to_string();
+    assert!(e.contains("sha256") && e.contains("expected 00ff"), "{e}");
+    std::fs::write(d.join("manifest.json"), r#"{"method": 3}"#).unwrap();
+    let e = load_controller(&d).unwrap_err().to_string();
+    assert!(e.contains("manifest.json: method"), "{e}");
+    std::fs::write(d.join("manifest.json"), r#"{"method": "Mine"}"#).unwrap();
+    assert_eq!(load_controller(&d).unwrap().label, "Mine");
+    std::fs::write(d.join("manifest.json"), "{").unwrap();
+    let e = load_controller(&d).unwrap_err().to_string();
+    assert!(e.contains("manifest.json: json"), "{e}");
+}
+
+/// Synthetic trials whose every value is known, for the table snapshots.
+fn synthetic() -> (Report<LevelingTrial>, Report<SuccessTrial>) {
+    let lev = |label: &str, scale: f32| MethodTrials {
+        label: label.into(),
+        checkpoint: format!("ckpt/{label}"),
+        trials: (0..32)
+            .map(|k| {
+                let c = k % 16;
+                let v = scale * (1.0 + c as f32 + 0.5 * (k / 16) as f32);
+                LevelingTrial {
+                    condition: c,
+                    gated_steps: if c == 0 && label == "B" { 0 } else { 100 },
+                    pitch_deg: [v, 2.0 * v, 0.5 * v],
+                    roll_deg: [v / 2.0, v, v / 4.0],
+                    az: [v / 10.0, v / 5.0],
+                    vz: [v / 100.0, v / 50.0],
+                    e_track: 0.1 * scale,
+                    slide_m: 0.0,
+                    success: k % 3 != 0,
+                    tipped_at_s: f32::NAN,
+                    fell: false,
+                }
+            })
+            .collect(),
+    };
+    let outcomes = [
+        SuccessOutcome::Success,
+        SuccessOutcome::Drop,
+        SuccessOutcome::Success,
+        SuccessOutcome::Timeout,
+        SuccessOutcome::Uncounted,
+    ];
+    let suc = |label: &str, shift: usize| MethodTrials {
+        label: label.into(),
+        checkpoint: format!("ckpt/{label}"),
+        trials: (0..32)
+            .map(|k| SuccessTrial {
+                condition: k % 16,
+                outcome: outcomes[(k + shift) % 5],
+                ramp_drops: (k % 2) as u32,
+                distance_m: 5.5,
+                fell: false,
+            })
+            .collect(),
+    };
+    let opts = EvalOptions {
+        trials: 2,
+        ..EvalOptions::default()
+    };
+    (
+        Report {
+            suite: "terrain".into(),
+            options: opts.clone(),
+            wall_s: 1.0,
+            methods: vec![lev("A", 1.0), lev("B", 0.5), lev("C_&", 2.0)],
+        },
+        Report {
+            suite: "success".into(),
+            options: opts,
+            wall_s: 1.0,
+            methods: vec![suc("A", 0), suc("B", 1)],
+        },
+    )
+}
+
+fn snapshot(name: &str, got: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots").join(name);
+    if std::env::var_os("LOCOWM_UPDATE_SNAPSHOTS").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, got).unwrap();
+        return;
+    }
+    let want = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        panic!(
+            "{}: {e}; run with LOCOWM_UPDATE_SNAPSHOTS=1 to create it",
+            path.display()
+        )
+    });
+    assert_eq!(
+        got,
+        want,
+        "{} differs; LOCOWM_UPDATE_SNAPSHOTS=1 rewrites it",
+        path.display()
+    );
+}
+
+#[test]
+fn table_snapshots() {
+    let (lev, suc) = synthetic();
+    snapshot("leveling.md", &leveling_markdown(&lev));
+    snapshot("leveling.tex", &leveling_latex(&lev));
+    snapshot("leveling.csv", &leveling_csv(&lev));
+    snapshot("success.md", &success_markdown(&suc));
+    snapshot("success.tex", &success_latex(&suc));
+    snapshot("success.csv", &success_csv(&suc));
+    // a few cells by hand, so the snapshot is not the only witness:
+    // method A, slope (conditions 0–3), pitch RMS of trial k: 1 + c + 0.5·(k/16)
+    // → mean over c = 0..3 and both halves = 2.5 + 0.25 = 2.75
+    let (rows, _) = leveling_rows(&lev);
+    let a_slope = &rows[0];
+    assert_eq!((a_slope.method.as_str(), a_slope.terrain.as_str()), ("A", "Slope"));
+    assert!((a_slope.metrics[0].unwrap().mean - 2.75).abs() < 1e-6);
+    // B's condition 0 has no gated steps: 6 of 8 slope trials are valid
+    assert_eq!(rows[1].valid, 6);
+    // success %: trials k with k % 3 != 0 among k ∈ {0,1,2,3,16,17,18,19} → 5 of 8
+    assert!((a_slope.success_pct - 62.5).abs() < 1e-4);
+    let tex = leveling_latex(&lev);
+    assert!(tex.contains("C\\_\\&"), "method names are escaped");
+    assert!(tex.contains("\\tb{"), "best values are marked");
 }

@@ -1,0 +1,362 @@
+//! The two evaluation protocols of the paper (appendix B.8) as the authors' `eval.py` runs
+//! them (reference §2.4, §9.4, §9.5, §11): terrain leveling on the 16 evaluation lanes and
+//! payload success on the success track. Any [`Controller`] can be evaluated; trials are
+//! environments of one vectorised simulator, stepped in parallel, from a fixed seed.
+
+use locowm_adapter::Controller;
+use locowm_sim::commands::CommandProfile;
+use locowm_sim::{EnvConfig, Go2wVecEnv, PayloadConfig, Randomization, RobotModel, Task, TerrainChoice};
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::{Running, roll_pitch};
+
+/// Terrain types of the evaluation grids, in column order (column c is type c / 4).
+pub const TERRAINS: [&str; 4] = ["Slope", "Bump", "Rough", "Bridge"];
+/// Tiers of the evaluation grids, percent (column c is tier c mod 4).
+pub const TIERS: [u32; 4] = [25, 50, 75, 100];
+/// Conditions: 4 terrains × 4 tiers.
+pub const CONDITIONS: usize = 16;
+
+/// Terrain type and tier of evaluation condition `c` (a terrain column).
+pub fn condition(c: usize) -> (&'static str, u32) {
+    (TERRAINS[c / 4], TIERS[c % 4])
+}
+
+/// Settings shared by both protocols.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalOptions {
+    /// Trials per condition.
+    pub trials: usize,
+    /// Seed of the whole evaluation.
+    pub seed: u64,
+    /// Target forward speed, m/s.
+    pub speed: f32,
+    /// Linear ramp to `speed`, s.
+    pub ramp_s: f32,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            trials: 16,
+            seed: 1,
+            speed: 1.0,
+            ramp_s: 2.5,
+        }
+    }
+}
+
+/// Timing of the terrain-leveling protocol: ramp, settle, then the measurement window.
+pub const LEVELING_SETTLE_S: f32 = 0.5;
+/// Measurement window of terrain leveling, s.
+pub const LEVELING_MEASURE_S: f32 = 15.0;
+/// The relief under the height scan above which a terrain feature counts as present, m.
+pub const FEATURE_RELIEF_M: f32 = 0.015;
+/// Success: forward travel from the spawn point, m.
+pub const SUCCESS_DISTANCE_M: f32 = 5.0;
+/// Success trial time limit, s.
+pub const SUCCESS_TIMEOUT_S: f32 = 15.0;
+/// Payload checks of terrain leveling start at this control step (reference §2.3).
+const TIP_CHECK_FROM_STEP: usize = 10;
+/// A success-track environment gives up after this many drops during the ramp.
+pub const MAX_RAMP_RETRIES: u32 = 20;
+
+/// One terrain-leveling trial, measured over its gated steps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LevelingTrial {
+    /// Condition (terrain column).
+    pub condition: usize,
+    /// Gated (measured, feature-present, alive) steps; the trial is valid when > 0.
+    pub gated_steps: u32,
+    /// Pitch error RMS, peak, mean |·|, degrees (target: horizontal).
+    pub pitch_deg: [f32; 3],
+    /// Roll error RMS, peak, mean |·|, degrees.
+    pub roll_deg: [f32; 3],
+    /// World-frame vertical base acceleration |a_z|: mean and peak, m/s² (the paper's metric).
+    pub az: [f32; 2],
+    /// World-frame vertical base velocity |v_z|: mean and peak, m/s (the authors' code).
+    pub vz: [f32; 2],
+    /// RMS of v_x − v_cmd in the base frame, m/s.
+    pub e_track: f32,
+    /// Largest slide of the payload on the platform (base-frame xy) since the first measured
+    /// step, m (untipped trials only, else NaN).
+    pub slide_m: f32,
+    /// The payload stayed upright and on the platform for the whole trial.
+    pub success: bool,
+    /// When it tipped, s after the start (NaN if it did not).
+    pub tipped_at_s: f32,
+    /// The base or a hip touched the ground at some point.
+    pub fell: bool,
+}
+
+/// Outcome of one success-track trial.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SuccessOutcome {
+    /// Travelled the distance with the payload above the base.
+    Success,
+    /// The payload fell below the base after the ramp.
+    Drop,
+    /// Neither within the time limit.
+    Timeout,
+    /// Every attempt lost the payload during the ramp ([`MAX_RAMP_RETRIES`]); not counted.
+    Uncounted,
+}
+
+/// One success-track trial.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SuccessTrial {
+    /// Condition (terrain column).
+    pub condition: usize,
+    /// How it ended.
+    pub outcome: SuccessOutcome,
+    /// Drops during the ramp before this trial (retried, excluded from the rate).
+    pub ramp_drops: u32,
+    /// Forward travel when it ended, m.
+    pub distance_m: f32,
+    /// The base or a hip touched the ground during the counted attempt.
+    pub fell: bool,
+}
+
+fn eval_env(terrain: TerrainChoice, episode_s: f32, model: RobotModel, n: usize) -> Go2wVecEnv {
+    let cfg = EnvConfig {
+        // Transport: no contact terminations (reference §8.4); the payload is on.
+        task: Task::Transport,
+        terrain,
+        episode_s,
+        randomization: Randomization::eval(),
+        payload: Some(PayloadConfig::default()),
+        random_initial_episode_length: false,
+        ..EnvConfig::default()
+    };
+    Go2wVecEnv::new(cfg, model, n)
+}
+
+fn check_controller(c: &dyn Controller) -> Result<(), String> {
+    if c.obs_dim() != locowm_sim::POLICY_OBS || c.action_dim() != locowm_sim::ACTIONS {
+        return Err(format!(
+            "controller: expected {}→{} (policy observation → actions), got {}→{}",
+            locowm_sim::POLICY_OBS,
+            locowm_sim::ACTIONS,
+            c.obs_dim(),
+            c.action_dim()
+        ));
+    }
+    Ok(())
+}
+
+/// Terrain leveling: `trials` robots per condition on the evaluation lanes, all starting at
+/// their lane's tile centre with yaw 0; a ramp to `speed`, a settle, then 15 s measured on
+/// the steps where a terrain feature lies under the height scan. `progress(done, total)` is
+/// called once per control step.
+pub fn run_leveling(
+    controller: &mut dyn Controller,
+    model: RobotModel,
+    opts: &EvalOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<LevelingTrial>, String> {
+    check_controller(controller)?;
+    if opts.trials == 0 {
+        return Err("trials: must be at least 1".into());
+    }
+    let n = CONDITIONS * opts.trials;
+    let mut env = eval_env(TerrainChoice::EvalLanes, 60.0, model, n);
+    let dt = env.config().control_dt();
+    env.set_command_profile(Some(CommandProfile::Ramp {
+        vx: opts.speed,
+        ramp_s: opts.ramp_s,
+    }));
+    env.reset(opts.seed);
+    let warmup = ((opts.ramp_s + LEVELING_SETTLE_S) / dt).round() as usize;
+    let total = warmup + (LEVELING_MEASURE_S / dt).round() as usize;
+    let mut actions = vec![0.0f32; n * locowm_sim::ACTIONS];
+    let mut alive = vec![true; n];
+    let mut tipped = vec![false; n];
+    let mut tipped_at = vec![f32::NAN; n];
+    let mut fell = vec![false; n];
+    let mut acc = vec![[Running::default(); 5]; n]; // pitch, roll, a_z, v_z, e_track
+    let mut slide_ref: Vec<Option<[f32; 2]>> = vec![None; n];
+    let mut slide = vec![0.0f32; n];
+    let (mut done, mut tip_now) = (vec![false; n], vec![false; n]);
+    for step in 0..total {
+        controller.act(env.observations().0, n, &mut actions);
+        let out = env.step(&actions);
+        for i in 0..n {
+            done[i] = out.terminated[i] || out.truncated[i];
+            tip_now[i] = out.info.payload_tipped[i];
+        }
+        for i in 0..n {
+            if !alive[i] {
+                continue;
+            }
+            if done[i] {
+                alive[i] = false;
+                continue;
+            }
+            if step + 1 >= TIP_CHECK_FROM_STEP && tip_now[i] && !tipped[i] {
+                tipped[i] = true;
+                tipped_at[i] = (step + 1) as f32 * dt;
+            }
+            fell[i] |= env.fallen(i);
+            if step < warmup || env.scan_relief(i) <= FEATURE_RELIEF_M {
+                continue;
+            }
+            let k = env.base_kinematics(i);
+            let (roll, pitch) = roll_pitch(k.orientation_xyzw);
+            let cmd = env.command(i)[0];
+            let a = &mut acc[i];
+            a[0].push(pitch.to_degrees());
+            a[1].push(roll.to_degrees());
+            a[2].push(k.linear_acceleration[2]);
+            a[3].push(k.linear_velocity[2]);
+            a[4].push(k.linear_velocity_body[0] - cmd);
+            if !tipped[i]
+                && let Some(p) = env.payload_status(i)
+            {
+                let xy = payload_xy_in_base(&k, p.pose.translation.to_array());
+                let r = *slide_ref[i].get_or_insert(xy);
+                slide[i] = slide[i].max(((xy[0] - r[0]).powi(2) + (xy[1] - r[1]).powi(2)).sqrt());
+            }
+        }
+        progress(step + 1, total);
+    }
+    Ok((0..n)
+        .map(|i| {
+            let a = &acc[i];
+            let s3 = |r: &Running| r.stats().map_or([f32::NAN; 3], |s| [s.rms, s.peak, s.mean_abs]);
+            let s2 = |r: &Running| r.stats().map_or([f32::NAN; 2], |s| [s.mean_abs, s.peak]);
+            LevelingTrial {
+                condition: env.column(i),
+                gated_steps: a[0].count(),
+                pitch_deg: s3(&a[0]),
+                roll_deg: s3(&a[1]),
+                az: s2(&a[2]),
+                vz: s2(&a[3]),
+                e_track: a[4].stats().map_or(f32::NAN, |s| s.rms),
+                slide_m: if tipped[i] || a[0].count() == 0 {
+                    f32::NAN
+                } else {
+                    slide[i]
+                },
+                success: !tipped[i],
+                tipped_at_s: tipped_at[i],
+                fell: fell[i],
+            }
+        })
+        .collect())
+}
+
+fn payload_xy_in_base(k: &locowm_sim::BaseKinematics, p: [f32; 3]) -> [f32; 2] {
+    // rotate (p − base) by the inverse base rotation: v' = v + 2w(u×v)' … done explicitly
+    let [x, y, z, w] = k.orientation_xyzw;
+    let (qx, qy, qz) = (-x, -y, -z);
+    let v = [p[0] - k.position[0], p[1] - k.position[1], p[2] - k.position[2]];
+    let t = [
+        2.0 * (qy * v[2] - qz * v[1]),
+        2.0 * (qz * v[0] - qx * v[2]),
+        2.0 * (qx * v[1] - qy * v[0]),
+    ];
+    [
+        v[0] + w * t[0] + (qy * t[2] - qz * t[1]),
+        v[1] + w * t[1] + (qz * t[0] - qx * t[2]),
+    ]
+}
+
+/// Payload success: `trials` robots per condition on the success track, each driving until
+/// one counted trial ends — success (5 m of travel with the payload above the base), a drop
+/// after the ramp, or the 15 s time-out. A drop during the ramp resets the robot and is
+/// retried, up to [`MAX_RAMP_RETRIES`] times.
+pub fn run_success(
+    controller: &mut dyn Controller,
+    model: RobotModel,
+    opts: &EvalOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<SuccessTrial>, String> {
+    check_controller(controller)?;
+    if opts.trials == 0 {
+        return Err("trials: must be at least 1".into());
+    }
+    let n = CONDITIONS * opts.trials;
+    let mut env = eval_env(TerrainChoice::SuccessTrack, SUCCESS_TIMEOUT_S, model, n);
+    let dt = env.config().control_dt();
+    env.set_command_profile(Some(CommandProfile::Ramp {
+        vx: opts.speed,
+        ramp_s: opts.ramp_s,
+    }));
+    env.reset(opts.seed);
+    let ramp_steps = (opts.ramp_s / dt).round() as u32;
+    let episode = (SUCCESS_TIMEOUT_S / dt).round() as usize;
+    let max_steps = episode * (MAX_RAMP_RETRIES as usize + 1);
+    let mut actions = vec![0.0f32; n * locowm_sim::ACTIONS];
+    let mut result: Vec<Option<SuccessTrial>> = vec![None; n];
+    let mut ramp_drops = vec![0u32; n];
+    let mut fell = vec![false; n];
+    let (mut timed_out, mut dropped) = (vec![false; n], vec![false; n]);
+    let mut remaining = n;
+    let mut step = 0;
+    while remaining > 0 && step < max_steps {
+        controller.act(env.observations().0, n, &mut actions);
+        let out = env.step(&actions);
+        for i in 0..n {
+            timed_out[i] = out.terminated[i] || out.truncated[i];
+            dropped[i] = out.info.payload_dropped[i];
+        }
+        for i in 0..n {
+            if result[i].is_some() {
+                continue;
+            }
+            fell[i] |= env.fallen(i);
+            let k = env.base_kinematics(i);
+            let distance = k.position[0] - env.origin(i)[0];
+            let above = env
+                .payload_status(i)
+                .is_some_and(|p| p.pose.translation.z >= k.position[2]);
+            let outcome = if timed_out[i] {
+                // The state read now is the next episode's; the time-out is the outcome.
+                Some(SuccessOutcome::Timeout)
+            } else if distance > SUCCESS_DISTANCE_M && above {
+                Some(SuccessOutcome::Success)
+            } else if dropped[i] && env.episode_step(i) < ramp_steps {
+                ramp_drops[i] += 1;
+                if ramp_drops[i] > MAX_RAMP_RETRIES {
+                    Some(SuccessOutcome::Uncounted)
+                } else {
+                    fell[i] = false;
+                    env.reset_env(i);
+                    None
+                }
+            } else if dropped[i] {
+                Some(SuccessOutcome::Drop)
+            } else {
+                None
+            };
+            if let Some(outcome) = outcome {
+                result[i] = Some(SuccessTrial {
+                    condition: env.column(i),
+                    outcome,
+                    ramp_drops: ramp_drops[i],
+                    distance_m: distance,
+                    fell: fell[i],
+                });
+            }
+            if result[i].is_some() {
+                remaining -= 1;
+            }
+        }
+        step += 1;
+        progress(n - remaining, n);
+    }
+    Ok(result
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r.unwrap_or(SuccessTrial {
+                condition: env.column(i),
+                outcome: SuccessOutcome::Uncounted,
+                ramp_drops: ramp_drops[i],
+                distance_m: f32::NAN,
+                fell: fell[i],
+            })
+        })
+        .collect())
+}
