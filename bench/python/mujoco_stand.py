@@ -2,7 +2,10 @@
 with the same gains, limits and time step as locowm-sim. Prints base pose and hip angles over
 time, to compare with `cargo test -p locowm-sim --test physics stand_still_long -- --nocapture`.
 
-usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds]
+usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m]
+
+With a bridge height, the +y half of the ground is raised by it (the one-sided bridge of the
+evaluation lanes) and the robot is dropped straddling the edge from 0.5 m above the bridge.
 """
 import sys
 import numpy as np
@@ -10,12 +13,16 @@ import mujoco
 
 urdf = sys.argv[1] if len(sys.argv) > 1 else "assets/go2w.urdf"
 seconds = float(sys.argv[2]) if len(sys.argv) > 2 else 15.0
+bridge = float(sys.argv[3]) if len(sys.argv) > 3 else 0.0
 spec = mujoco.MjSpec.from_file(urdf)
 spec.option.timestep = 0.005
 spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
 base = spec.worldbody.first_body()
 base.add_freejoint()
 spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[50, 50, 0.1], friction=[1.0, 0.005, 0.0001])
+if bridge > 0:
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[50, 5, bridge / 2], pos=[0, 5, bridge / 2],
+                            friction=[1.0, 0.005, 0.0001])
 legs = ["FR", "FL", "RR", "RL"]
 joints = [f"{l}_{j}_joint" for l in legs for j in ["hip", "thigh", "calf"]] + [f"{l}_foot_joint" for l in legs]
 q0 = np.array([0.0, 0.8, -1.5] * 4 + [0.0] * 4)
@@ -30,11 +37,11 @@ for k, j in enumerate(joints):
     a.biastype = mujoco.mjtBias.mjBIAS_AFFINE
 m = spec.compile()
 # no self-collision, as in locowm-sim: robot geoms collide with the floor only
-floor = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE][0]
+ground = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
 for g in range(m.ngeom):
-    m.geom_contype[g], m.geom_conaffinity[g] = (0, 1) if g == floor else (1, 0)
+    m.geom_contype[g], m.geom_conaffinity[g] = (0, 1) if g in ground else (1, 0)
 d = mujoco.MjData(m)
-d.qpos[2] = 0.4975
+d.qpos[2] = 0.4975 + bridge
 for k, j in enumerate(joints):
     d.qpos[m.jnt_qposadr[m.joint(j).id]] = q0[k]
 d.ctrl[:12] = q0[:12]
@@ -43,9 +50,10 @@ assert abs(m.actuator_gainprm[0, 0] - 50.0) < 1e-9 and abs(m.actuator_biasprm[12
 print(f"mass {sum(m.body_mass):.3f} kg")
 steps = int(seconds / 0.005)
 for s in range(steps + 1):
-    if s % 300 == 0:
+    if s % (300 if bridge == 0 else 20) == 0:
         w, x, y, z = d.qpos[3:7]
         pitch = np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1, 1)))
+        roll = np.degrees(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
         hips = [d.qpos[m.jnt_qposadr[m.joint(f"{l}_hip_joint").id]] for l in legs]
-        print(f"t {s*0.005:5.1f} x {d.qpos[0]:+.4f} z {d.qpos[2]:.4f} pitch {pitch:+.2f} hips {np.round(hips, 3)}")
+        print(f"t {s*0.005:5.1f} x {d.qpos[0]:+.4f} y {d.qpos[1]:+.4f} z {d.qpos[2]:.4f} pitch {pitch:+.2f} roll {roll:+.2f} hips {np.round(hips, 3)}")
     mujoco.mj_step(m, d)
