@@ -346,6 +346,42 @@ pub(crate) fn write_log_mcap(csv_path: &Path, out: &Path) -> Result<usize> {
 mod tests {
     use super::*;
 
+    /// The smoke profile learns: the mean return of the last five iterations beats the first
+    /// five, and an interrupted run resumes to the same iteration count.
+    #[test]
+    fn smoke_profile_return_rises() {
+        let dir = std::env::temp_dir().join(format!("locowm-smoke-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/stage1-smoke.toml");
+        let args = |extra: &[&str]| {
+            let mut a: Vec<String> = ["--config", cfg, "--out", dir.to_str().unwrap()]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+            a.extend(extra.iter().map(|s| s.to_string()));
+            a
+        };
+        run(&args(&["--iterations", "40"])).unwrap();
+        run(&args(&["--resume"])).unwrap();
+        let text = std::fs::read_to_string(dir.join("log.csv")).unwrap();
+        let returns: Vec<f32> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(returns.len(), 60, "one row per iteration across the resume");
+        // iterations before the first finished episode log NaN
+        let finite: Vec<f32> = returns.iter().copied().filter(|r| r.is_finite()).collect();
+        let first: f32 = finite[..5].iter().sum::<f32>() / 5.0;
+        let last: f32 = finite[finite.len() - 5..].iter().sum::<f32>() / 5.0;
+        assert!(
+            last > first + 0.2,
+            "mean return did not rise: first five {first}, last five {last}, all {returns:?}"
+        );
+        assert!(dir.join("log.mcap").exists() && dir.join("manifest.json").exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn resume_truncates_the_log_and_mcap_mirrors_it() {
         let dir = std::env::temp_dir().join(format!("locowm-trainlog-{}", std::process::id()));
