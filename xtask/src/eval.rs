@@ -7,10 +7,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use locowm_eval::checkpoint::load_controller;
-use locowm_eval::protocol::{EvalOptions, run_leveling, run_success};
+use locowm_eval::protocol::{EvalOptions, run_flat, run_leveling, run_success};
 use locowm_eval::report::{
-    MethodTrials, Report, leveling_csv, leveling_latex, leveling_markdown, leveling_rows, success_csv, success_latex,
-    success_markdown, success_rows,
+    MethodTrials, Report, flat_csv, flat_latex, flat_markdown, leveling_csv, leveling_latex, leveling_markdown,
+    leveling_rows, success_csv, success_latex, success_markdown, success_rows,
 };
 use locowm_nn::atomic_write;
 use locowm_sim::{RobotModel, default_urdf};
@@ -59,8 +59,8 @@ fn write_all<T: Serialize>(
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
     let suite = flags.value("--suite")?.context("--suite terrain|success is required")?;
-    if suite != "terrain" && suite != "success" {
-        bail!("--suite {suite:?}: expected terrain or success");
+    if !["terrain", "success", "flat"].contains(&suite.as_str()) {
+        bail!("--suite {suite:?}: expected terrain, success or flat");
     }
     let mut controllers = Vec::new();
     while let Some(c) = flags.value("--controller")? {
@@ -93,11 +93,12 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     }
     let model = RobotModel::load(&default_urdf())?;
     let t0 = Instant::now();
-    if suite == "terrain" {
+    if suite == "terrain" || suite == "flat" {
+        let run_drive = if suite == "flat" { run_flat } else { run_leveling };
         let mut methods = Vec::new();
         for c in &mut loaded {
             let b = bar(0, &c.label);
-            let trials = run_leveling(c.controller.as_mut(), model.clone(), &opts, &mut |done, total| {
+            let trials = run_drive(c.controller.as_mut(), model.clone(), &opts, &mut |done, total| {
                 b.set_length(total as u64);
                 b.set_position(done as u64);
             })
@@ -115,17 +116,30 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             wall_s: t0.elapsed().as_secs_f32(),
             methods,
         };
-        let (per_terrain, per_condition) = leveling_rows(&report);
-        let md = leveling_markdown(&report);
-        write_all(
-            &out,
-            &report,
-            serde_json::json!({"per_terrain": per_terrain, "per_condition": per_condition}),
-            &leveling_csv(&report),
-            &md,
-            &leveling_latex(&report),
-        )?;
-        println!("{md}");
+        if report.suite == "flat" {
+            let md = flat_markdown(&report);
+            write_all(
+                &out,
+                &report,
+                serde_json::json!({}),
+                &flat_csv(&report),
+                &md,
+                &flat_latex(&report),
+            )?;
+            println!("{md}");
+        } else {
+            let (per_terrain, per_condition) = leveling_rows(&report);
+            let md = leveling_markdown(&report);
+            write_all(
+                &out,
+                &report,
+                serde_json::json!({"per_terrain": per_terrain, "per_condition": per_condition}),
+                &leveling_csv(&report),
+                &md,
+                &leveling_latex(&report),
+            )?;
+            println!("{md}");
+        }
     } else {
         let mut methods = Vec::new();
         for c in &mut loaded {
@@ -189,7 +203,7 @@ mod tests {
                 .to_string()
         };
         assert!(e(&[]).contains("--suite"));
-        assert!(e(&["--suite", "moon"]).contains("expected terrain or success"));
+        assert!(e(&["--suite", "moon"]).contains("expected terrain, success or flat"));
         assert!(e(&["--suite", "terrain"]).contains("--controller"));
         assert!(e(&["--suite", "terrain", "--controller", "x", "--trials", "0", "--out", "o"]).contains("at least 1"));
         assert!(

@@ -36,10 +36,10 @@ commands:
                       Stage 1: PPO base policy on the Go2-W simulator, with the world model
                       (H = 5) and the Recon model trained on the same rollouts; run directory
                       with config, git revision, CSV log, checkpoints and a sha256 manifest
-  eval --suite terrain|success --controller <dir> [--controller <label>=<dir> ...]
+  eval --suite terrain|success|flat --controller <dir> [--controller <label>=<dir> ...]
        [--trials N] [--seed S] --out <dir>
-                      terrain leveling (16 evaluation lanes) or payload success (success
-                      track) for each controller; writes metrics.json, metrics.csv, table.md
+                      terrain leveling (16 evaluation lanes), payload success (success
+                      track) or the flat-ground ramp drive, for each controller; writes metrics.json, metrics.csv, table.md
                       and a LaTeX booktabs table.tex laid out like the paper's Table 1
   rollout --scenario <file.toml> --out <file.mcap>
                       one scripted Go2-W rollout (open-loop joint targets or a policy) logged to

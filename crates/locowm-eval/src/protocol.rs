@@ -155,12 +155,36 @@ pub fn run_leveling(
     opts: &EvalOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<LevelingTrial>, String> {
+    run_drive(controller, model, opts, TerrainChoice::EvalLanes, CONDITIONS, progress)
+}
+
+/// The same ramp-and-hold drive on flat ground, `trials` robots, every step after the
+/// settle measured (no feature gate): the Stage-1 acceptance check of issue 6. Trials
+/// report condition 0.
+pub fn run_flat(
+    controller: &mut dyn Controller,
+    model: RobotModel,
+    opts: &EvalOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<LevelingTrial>, String> {
+    run_drive(controller, model, opts, TerrainChoice::Flat, 1, progress)
+}
+
+fn run_drive(
+    controller: &mut dyn Controller,
+    model: RobotModel,
+    opts: &EvalOptions,
+    terrain: TerrainChoice,
+    conditions: usize,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<LevelingTrial>, String> {
     check_controller(controller)?;
     if opts.trials == 0 {
         return Err("trials: must be at least 1".into());
     }
-    let n = CONDITIONS * opts.trials;
-    let mut env = eval_env(TerrainChoice::EvalLanes, 60.0, model, n);
+    let gated = terrain != TerrainChoice::Flat;
+    let n = conditions * opts.trials;
+    let mut env = eval_env(terrain, 60.0, model, n);
     let dt = env.config().control_dt();
     env.set_command_profile(Some(CommandProfile::Ramp {
         vx: opts.speed,
@@ -198,7 +222,7 @@ pub fn run_leveling(
                 tipped_at[i] = (step + 1) as f32 * dt;
             }
             fell[i] |= env.fallen(i);
-            if step < warmup || env.scan_relief(i) <= FEATURE_RELIEF_M {
+            if step < warmup || (gated && env.scan_relief(i) <= FEATURE_RELIEF_M) {
                 continue;
             }
             let k = env.base_kinematics(i);
@@ -226,7 +250,7 @@ pub fn run_leveling(
             let s3 = |r: &Running| r.stats().map_or([f32::NAN; 3], |s| [s.rms, s.peak, s.mean_abs]);
             let s2 = |r: &Running| r.stats().map_or([f32::NAN; 2], |s| [s.mean_abs, s.peak]);
             LevelingTrial {
-                condition: env.column(i),
+                condition: if gated { env.column(i) } else { 0 },
                 gated_steps: a[0].count(),
                 pitch_deg: s3(&a[0]),
                 roll_deg: s3(&a[1]),

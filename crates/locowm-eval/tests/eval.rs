@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use locowm_adapter::Controller;
 use locowm_eval::checkpoint::load_controller;
-use locowm_eval::protocol::{EvalOptions, LevelingTrial, SuccessOutcome, SuccessTrial, run_leveling, run_success};
+use locowm_eval::protocol::{
+    EvalOptions, LevelingTrial, SuccessOutcome, SuccessTrial, run_flat, run_leveling, run_success,
+};
 use locowm_eval::report::{
     MethodTrials, Report, leveling_csv, leveling_latex, leveling_markdown, leveling_rows, success_csv, success_latex,
     success_markdown,
@@ -89,6 +91,26 @@ fn leveling_smoke_with_a_standing_robot() {
     assert_eq!(rows[0].valid, 0);
     assert_eq!((rows[1].terrain.as_str(), rows[1].valid), ("Bump", 4));
     assert_eq!((rows[2].terrain.as_str(), rows[2].success_pct), ("Bridge", 0.0));
+}
+
+/// On flat ground every step after the settle is measured; standing still, the error is
+/// the whole command, the stance is within MuJoCo's 2° and the payload stays.
+#[test]
+fn flat_drive_with_a_standing_robot() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let opts = EvalOptions {
+        trials: 2,
+        ..EvalOptions::default()
+    };
+    let trials = run_flat(&mut Stand, model, &opts, &mut |_, _| {}).unwrap();
+    assert_eq!(trials.len(), 2);
+    for t in &trials {
+        assert_eq!((t.condition, t.gated_steps), (0, 750), "{t:?}");
+        assert!(
+            (t.e_track - 1.0).abs() < 0.01 && t.pitch_deg[1] < 3.0 && t.success && !t.fell,
+            "{t:?}"
+        );
+    }
 }
 
 /// Standing still never reaches 5 m: every trial times out, nothing drops.
