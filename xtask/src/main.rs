@@ -6,6 +6,7 @@
 mod bench;
 mod ci;
 mod eval;
+mod reproduce;
 mod rollout;
 mod train;
 
@@ -41,6 +42,11 @@ commands:
                       terrain leveling (16 evaluation lanes), payload success (success
                       track) or the flat-ground ramp drive, for each controller; writes metrics.json, metrics.csv, table.md
                       and a LaTeX booktabs table.tex laid out like the paper's Table 1
+  reproduce-tables [--trials N] [--out results] [--train [--config FILE]]
+                      every eval suite (terrain, success, flat) on every committed checkpoint
+                      in assets/checkpoints/ (one column per method); --train first trains (or
+                      resumes) Stage 1 with the quick profile in runs/reproduce-stage1 and
+                      evaluates that instead of the committed base policy
   rollout --scenario <file.toml> --out <file.mcap>
                       one scripted Go2-W rollout (open-loop joint targets or a policy) logged to
                       MCAP: base pose/velocity/acceleration, joints, torques, wheel forces, payload
@@ -74,6 +80,10 @@ fn run() -> Result<()> {
         "eval" => {
             release_or_reexec(&args)?;
             eval::run(rest)
+        }
+        "reproduce-tables" => {
+            release_or_reexec(&args)?;
+            reproduce::run(rest)
         }
         "rollout" => {
             release_or_reexec(&args)?;
