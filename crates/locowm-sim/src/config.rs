@@ -32,6 +32,8 @@ pub enum TerrainChoice {
     EvalLanes,
     /// The 12 m payload success track, same 16 conditions.
     SuccessTrack,
+    /// The transport (Stage-2) training grid with speed bumps (reference §9.3).
+    Transport,
 }
 
 /// Domain randomisation switches (reference §10). Each is on in training by default.
@@ -54,6 +56,15 @@ pub struct Randomization {
     pub actuator_delay: bool,
     /// Uniform observation noise on the policy observation.
     pub observation_noise: bool,
+    /// Startup: base mass + U(−1, 2) kg (inertia scaled with it).
+    pub base_mass: bool,
+    /// Startup: base COM offset U(±0.05) m per axis.
+    pub base_com: bool,
+    /// Startup: every link's inertia diagonal × U(0.5, 1.5) per element.
+    pub body_inertia: bool,
+    /// Startup: wheel friction U(0.4, 2.0) (the dynamic coefficient, ≤ the static draw),
+    /// restitution U(0, 0.5).
+    pub wheel_material: bool,
 }
 
 impl Default for Randomization {
@@ -67,11 +78,20 @@ impl Default for Randomization {
             pushes: true,
             actuator_delay: true,
             observation_noise: true,
+            base_mass: true,
+            base_com: true,
+            body_inertia: true,
+            wheel_material: true,
         }
     }
 }
 
 impl Randomization {
+    /// Whether any startup (once per `reset(seed)`) variation is on.
+    pub fn any_startup(&self) -> bool {
+        self.base_mass || self.base_com || self.body_inertia || self.wheel_material
+    }
+
     /// Evaluation: everything off except actuator delay and observation noise (reference §10).
     pub fn eval() -> Self {
         Self {
@@ -83,6 +103,10 @@ impl Randomization {
             pushes: false,
             actuator_delay: true,
             observation_noise: true,
+            base_mass: false,
+            base_com: false,
+            body_inertia: false,
+            wheel_material: false,
         }
     }
 
@@ -225,6 +249,16 @@ impl EnvConfig {
             ] {
                 if !(v > 0.0 && v.is_finite()) {
                     return bad(&format!("payload.{field}"), "must be a positive number");
+                }
+            }
+            for (field, r) in p.randomize.named() {
+                if let Some([lo, hi]) = r
+                    && !(lo > 0.0 && lo <= hi && hi.is_finite())
+                {
+                    return bad(
+                        &format!("payload.randomize.{field}"),
+                        "must be [lo, hi] with 0 < lo <= hi",
+                    );
                 }
             }
         }

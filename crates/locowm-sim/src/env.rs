@@ -13,7 +13,7 @@ use crate::commands::{CommandProfile, CommandSampler};
 use crate::config::{EnvConfig, Task, TerrainChoice};
 use crate::rewards::{RewardInputs, RewardTerm};
 use crate::terrain::{HeightMap, TerrainGrid};
-use crate::world::{Actuation, Ground, PhysicsConfig, RobotModel, World};
+use crate::world::{Actuation, Ground, PhysicalVariation, PhysicsConfig, RobotModel, World};
 
 type EnvRng = rand_pcg::Pcg64Mcg;
 
@@ -214,6 +214,8 @@ struct Env {
     nonfinite: bool,
     /// Base or hip touched the ground in the last step (> 1 N), whatever the task.
     fell: bool,
+    /// Startup physical variation (nominal when startup randomisation is off).
+    physical: PhysicalVariation,
 }
 
 /// Plain-array kinematics of one environment's base, for evaluation and logging.
@@ -271,6 +273,29 @@ pub struct StepOutput<'a> {
     pub info: &'a StepInfo,
 }
 
+/// Draws a startup variation (reference §10); switched-off items stay nominal.
+fn draw_physical(r: &crate::Randomization, links: usize, rng: &mut EnvRng) -> PhysicalVariation {
+    let mut v = PhysicalVariation::default();
+    if r.base_mass {
+        v.base_mass_delta = rng.random_range(-1.0..2.0);
+    }
+    if r.base_com {
+        v.base_com_offset = std::array::from_fn(|_| rng.random_range(-0.05..0.05));
+    }
+    if r.body_inertia {
+        v.inertia_scale = (0..links)
+            .map(|_| std::array::from_fn(|_| rng.random_range(0.5..1.5)))
+            .collect();
+    }
+    if r.wheel_material {
+        let stat: f32 = rng.random_range(0.4..2.0);
+        let dynamic: f32 = rng.random_range(0.4..2.0);
+        v.wheel_friction = dynamic.min(stat);
+        v.wheel_restitution = rng.random_range(0.0..0.5);
+    }
+    v
+}
+
 fn env_seed(seed: u64, env: usize) -> u64 {
     let mut z = seed ^ (env as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -287,6 +312,7 @@ impl Go2wVecEnv {
             TerrainChoice::Rough => TerrainGrid::rough(),
             TerrainChoice::EvalLanes => TerrainGrid::eval_lanes(),
             TerrainChoice::SuccessTrack => TerrainGrid::success_track(),
+            TerrainChoice::Transport => TerrainGrid::transport(),
         };
         let map = grid.build();
         let ground = Ground::from_heightmap(&map);
@@ -356,6 +382,7 @@ impl Go2wVecEnv {
                     finished: None,
                     nonfinite: false,
                     fell: false,
+                    physical: PhysicalVariation::default(),
                 }
             })
             .collect();
@@ -436,6 +463,11 @@ impl Go2wVecEnv {
         self.envs[i].push = push;
     }
 
+    /// Size, mass and friction of environment `i`'s payload in this episode, if it has one.
+    pub fn payload_config(&self, i: usize) -> Option<&crate::PayloadConfig> {
+        self.envs[i].world.payload_config()
+    }
+
     /// Payload pose and flags of environment `i`, if the task has a payload.
     pub fn payload_status(&self, i: usize) -> Option<crate::PayloadStatus> {
         self.envs[i].world.payload_status()
@@ -447,6 +479,13 @@ impl Go2wVecEnv {
         let spread = self.cfg.random_initial_episode_length;
         let (ctx, envs) = self.split();
         envs.par_iter_mut().enumerate().for_each(|(i, e)| {
+            let r = &ctx.cfg.randomization;
+            if r.any_startup() {
+                // its own stream, so switching it on does not change the episode draws
+                let mut rng = EnvRng::seed_from_u64(env_seed(seed ^ 0x5747_4152_5455_5021, i));
+                e.physical = draw_physical(r, e.world.link_count(), &mut rng);
+                e.world.set_physical(&e.physical);
+            }
             e.rng = EnvRng::seed_from_u64(env_seed(seed, i));
             e.reset(&ctx);
             if spread {
@@ -596,6 +635,12 @@ impl Go2wVecEnv {
         if hi >= lo { hi - lo } else { 0.0 }
     }
 
+    /// Startup physical variation of environment `i` (drawn at `reset(seed)`) and its robot's
+    /// resulting total mass, kg.
+    pub fn physical(&self, i: usize) -> (&PhysicalVariation, f32) {
+        (&self.envs[i].physical, self.envs[i].world.mass())
+    }
+
     /// Whether environment `i`'s base or a hip touched the ground (> 1 N) in its last step.
     /// Locomotion terminates on this; transport and evaluation do not, so they read it here.
     pub fn fallen(&self, i: usize) -> bool {
@@ -710,7 +755,24 @@ impl Env {
             u32::MAX
         };
         self.world.reset_state(pose, lin, ang, &q, &[0.0; 16]);
-        self.world.reset_payload();
+        match &ctx.cfg.payload {
+            Some(p) if p.randomize != crate::world::PayloadRanges::default() => {
+                let mut draw = |fixed: f32, r: Option<[f32; 2]>| match r {
+                    Some([lo, hi]) if hi > lo => self.rng.random_range(lo..hi),
+                    Some([lo, _]) => lo,
+                    None => fixed,
+                };
+                let cfg = crate::PayloadConfig {
+                    radius: draw(p.radius, p.randomize.radius),
+                    height: draw(p.height, p.randomize.height),
+                    mass: draw(p.mass, p.randomize.mass),
+                    friction: draw(p.friction, p.randomize.friction),
+                    randomize: crate::world::PayloadRanges::default(),
+                };
+                self.world.set_payload(&cfg);
+            }
+            _ => self.world.reset_payload(),
+        }
         self.filtered = [0.0; 16];
         self.action = [0.0; 16];
         self.prev_action = [0.0; 16];
@@ -914,6 +976,10 @@ impl Env {
             Actuation::default(),
             self.origin.z + 0.5,
         );
+        self.world.set_physical(&self.physical);
+        if let Some(p) = &ctx.cfg.payload {
+            self.world.add_payload(p);
+        }
         self.nonfinite = true;
         self.terminated = false;
         self.truncated = true;

@@ -23,7 +23,8 @@ pub use env::{
     POLICY_OBS, PushEvent, SCAN_POINTS, StepInfo, StepOutput, WM_TARGET, lowpass_alpha,
 };
 pub use world::{
-    Actuation, Ground, PLATFORM_TOP_Z, PayloadConfig, PayloadStatus, PhysicsConfig, RobotModel, WheelShape, World,
+    Actuation, Ground, PLATFORM_TOP_Z, PayloadConfig, PayloadRanges, PayloadStatus, PhysicalVariation, PhysicsConfig,
+    RobotModel, WheelShape, World,
 };
 
 /// The 16 actuated joints in the order used by actions, joint observations and torques:

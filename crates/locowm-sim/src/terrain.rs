@@ -128,6 +128,14 @@ pub enum TileKind {
     Bumps,
     /// Evaluation one-sided bridge: the +y half raised by `0.25·s`.
     Bridge,
+    /// Transport-training speed bumps (reference §9.3): 8 trapezoid bumps along x of height
+    /// `max_height·s`, each U(0.2, 0.4) m wide with a plateau fraction U(0, 0.4), constant
+    /// along y except two flat gaps of U(0.5, 1.0) m per bump (one in each half of the tile
+    /// width), and a 2 × 2 m flat spawn square at the tile centre. Drawn per tile.
+    SpeedBumps {
+        /// Height at difficulty 1, m (0.20).
+        max_height: f32,
+    },
 }
 
 /// Deterministic pseudo-random value in `[0, 1)` for integer coordinates (a hash, so tiles
@@ -218,6 +226,7 @@ pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size_x: f32, size_y
             let inside = !(0.1..=0.9).contains(&phase) && dx.abs() < half - 0.3;
             if inside { 0.12 * s } else { 0.0 }
         }
+        TileKind::SpeedBumps { max_height } => speed_bump_height(max_height * s, dx, dy, size_x, size_y, seed),
         TileKind::Bridge => {
             if dy >= 0.0 {
                 0.25 * s
@@ -235,6 +244,51 @@ pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size_x: f32, size_y
         _ => ex.min(ey).clamp(0.0, 1.0),
     };
     raw * fade
+}
+
+fn speed_bump_height(h: f32, dx: f32, dy: f32, size_x: f32, size_y: f32, seed: u64) -> f32 {
+    if dx.abs() < 1.0 && dy.abs() < 1.0 {
+        return 0.0; // spawn square
+    }
+    let inner = size_x - 2.0 * EDGE_TAPER;
+    let x = dx + size_x / 2.0 - EDGE_TAPER; // from the inner edge
+    let pitch = inner / 8.0;
+    let k = (x / pitch - 0.5).floor().max(0.0) as i64;
+    let mut best = 0.0f32;
+    // a bump is narrower than its pitch, so only the bump starting at or before x matters
+    for k in [k, k - 1] {
+        if !(0..8).contains(&k) {
+            continue;
+        }
+        let start = pitch * (k as f32 + 0.5);
+        let width = 0.2 + 0.2 * hash01(seed, k, 1, 0);
+        let plateau = width * 0.4 * hash01(seed, k, 2, 0);
+        let ramp = (width - plateau) / 2.0;
+        let u = x - start;
+        if !(0.0..width).contains(&u) {
+            continue;
+        }
+        // two lateral gaps, one in each half of the width
+        let half = size_y / 2.0;
+        let in_gap = (0..2).any(|band| {
+            let len = 0.5 + 0.5 * hash01(seed, k, 3, band);
+            let lo = -half + band as f32 * half;
+            let g0 = lo + (half - len) * hash01(seed, k, 4, band);
+            (g0..g0 + len).contains(&dy)
+        });
+        if in_gap {
+            continue;
+        }
+        let v = if u < ramp {
+            h * u / ramp.max(1e-6)
+        } else if u < ramp + plateau {
+            h
+        } else {
+            h * (width - u) / ramp.max(1e-6)
+        };
+        best = best.max(v);
+    }
+    best
 }
 
 /// A grid of tiles: `rows` along x (difficulty increases with the row), `cols` along y
@@ -284,6 +338,27 @@ impl TerrainGrid {
             rows: 10,
             columns,
             seed: 42,
+        }
+    }
+
+    /// Transport (Stage-2) training terrain (reference §9.3): 10 rows × 20 columns of 8 m
+    /// tiles at 0.05 m, columns 0–3 flat, 4–7 random 0–0.10 m, 8–10 Perlin (0–0.10 m ×
+    /// difficulty, frequency 0.75), 11–19 speed bumps (0–0.20 m × difficulty).
+    pub fn transport() -> Self {
+        let mut columns = vec![TileKind::Flat; 4];
+        columns.extend([TileKind::RandomUniform { max_height: 0.10 }; 4]);
+        columns.extend(
+            [TileKind::Perlin {
+                max_height: 0.10,
+                frequency: 0.75,
+                octaves: 2,
+            }; 3],
+        );
+        columns.extend([TileKind::SpeedBumps { max_height: 0.20 }; 9]);
+        Self {
+            res: 0.05,
+            columns,
+            ..Self::stage1()
         }
     }
 
@@ -401,7 +476,14 @@ impl TerrainGrid {
                     continue;
                 }
                 let s = self.tier(row, col);
-                let v = tile_height(kind, s, x - cx, y - cy, self.tile, self.tile_y, self.res, self.seed);
+                // speed bumps are drawn per tile; the other random kinds share one pattern
+                let seed = match kind {
+                    TileKind::SpeedBumps { .. } => {
+                        self.seed ^ ((row as u64) << 32 | col as u64).wrapping_mul(0xA24B_AED4_963E_E407)
+                    }
+                    _ => self.seed,
+                };
+                let v = tile_height(kind, s, x - cx, y - cy, self.tile, self.tile_y, self.res, seed);
                 // quantise to the 5 mm vertical step of the authors' height fields
                 map.h[iy * nx + ix] = (v / 0.005).round() * 0.005;
             }
@@ -426,6 +508,70 @@ mod tests {
         assert!((m.height_at(1.5, 1.0) - 0.5).abs() < 1e-6);
         // outside: clamped to the edge
         assert_eq!(m.height_at(-5.0, -5.0), 0.0);
+    }
+
+    #[test]
+    fn speed_bumps_follow_the_reference_layout() {
+        let k = TileKind::SpeedBumps { max_height: 0.20 };
+        let h = |dx: f32, dy: f32, seed: u64| tile_height(k, 1.0, dx, dy, 8.0, 8.0, 0.05, seed);
+        // the spawn square is flat
+        assert_eq!(h(0.5, 0.5, 3), 0.0);
+        // walk x along a line: 8 bumps, each 0.2–0.4 m wide, peak 0.20 m (a triangle may peak
+        // just below at 1 cm sampling)
+        for y in [-2.9f32, 2.9] {
+            let mut bumps = Vec::new();
+            let mut start = None;
+            for i in 0..=760 {
+                let x = -3.8 + 0.01 * i as f32;
+                let v = h(x, y, 3);
+                match (v > 0.0, start) {
+                    (true, None) => start = Some((x, v)),
+                    (true, Some((x0, m))) => start = Some((x0, v.max(m))),
+                    (false, Some((x0, m))) => {
+                        bumps.push((x0, x - x0, m));
+                        start = None;
+                    }
+                    _ => {}
+                }
+            }
+            let on_line = bumps.len();
+            assert!(
+                (6..=8).contains(&on_line),
+                "up to 8 bumps (gaps may cut some): {bumps:?}"
+            );
+            for (_, w, m) in &bumps {
+                assert!(*w > 0.15 && *w < 0.42 && *m > 0.17 && *m <= 0.2 + 1e-6, "{bumps:?}");
+            }
+        }
+        // half the height at difficulty 0.5; another tile, another layout
+        assert!((0..800).all(|i| {
+            let x = -3.8 + 0.0095 * i as f32;
+            (tile_height(k, 0.5, x, 2.0, 8.0, 8.0, 0.05, 3) - 0.5 * h(x, 2.0, 3)).abs() < 1e-6
+        }));
+        assert!((0..800).any(|i| {
+            let x = -3.8 + 0.0095 * i as f32;
+            h(x, 2.0, 3) != h(x, 2.0, 4)
+        }));
+        // across y through a bump's crest: a flat gap of at least 0.5 m in each half
+        let crest = (0..760)
+            .map(|i| -3.8 + 0.01 * i as f32)
+            .find(|&x| x.abs() > 1.0 && (h(x, -3.0, 3) - 0.2).abs() < 0.02 && (h(x, 3.0, 3) - 0.2).abs() < 0.02);
+        let x = crest.expect("a bump crest raised at both y = ±3");
+        for (lo, hi) in [(-3.7f32, 0.0f32), (0.0, 3.7)] {
+            let (mut run, mut longest) = (0.0f32, 0.0f32);
+            for i in 0..=((hi - lo) / 0.01) as usize {
+                run = if h(x, lo + 0.01 * i as f32, 3) == 0.0 {
+                    run + 0.01
+                } else {
+                    0.0
+                };
+                longest = longest.max(run);
+            }
+            assert!(longest >= 0.45, "gap in [{lo}, {hi}] at x = {x}: {longest} m");
+        }
+        let g = TerrainGrid::transport();
+        assert_eq!((g.res, g.columns.len(), g.rows), (0.05, 20, 10));
+        assert_eq!(g.columns[11], k);
     }
 
     #[test]

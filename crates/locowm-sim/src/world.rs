@@ -95,6 +95,34 @@ impl Default for PhysicsConfig {
     }
 }
 
+/// A startup variation of the robot's physical parameters, see [`World::set_physical`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhysicalVariation {
+    /// Added to the base mass, kg.
+    pub base_mass_delta: f32,
+    /// Base COM offset in the base frame, m.
+    pub base_com_offset: [f32; 3],
+    /// Per link (load order): factors on the inertia diagonal; empty = nominal.
+    pub inertia_scale: Vec<[f32; 3]>,
+    /// Wheel friction coefficient.
+    pub wheel_friction: f32,
+    /// Wheel restitution.
+    pub wheel_restitution: f32,
+}
+
+impl Default for PhysicalVariation {
+    /// The nominal robot.
+    fn default() -> Self {
+        Self {
+            base_mass_delta: 0.0,
+            base_com_offset: [0.0; 3],
+            inertia_scale: Vec::new(),
+            wheel_friction: 1.0,
+            wheel_restitution: 0.0,
+        }
+    }
+}
+
 /// Height of the platform's top surface in the base frame, m (see `assets/go2w.urdf`).
 pub const PLATFORM_TOP_Z: f32 = 0.067;
 
@@ -110,6 +138,35 @@ pub struct PayloadConfig {
     pub mass: f32,
     /// Friction coefficient, combined with the platform's by multiplication.
     pub friction: f32,
+    /// Per-episode uniform ranges that replace the fixed values above (`[payload.randomize]`;
+    /// none by default, as in the authors' code).
+    pub randomize: PayloadRanges,
+}
+
+/// `[lo, hi]` ranges for the payload, drawn at every episode reset; absent = fixed.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PayloadRanges {
+    /// Radius, m.
+    pub radius: Option<[f32; 2]>,
+    /// Height, m.
+    pub height: Option<[f32; 2]>,
+    /// Mass, kg.
+    pub mass: Option<[f32; 2]>,
+    /// Friction coefficient.
+    pub friction: Option<[f32; 2]>,
+}
+
+impl PayloadRanges {
+    /// Named ranges, for validation.
+    pub fn named(&self) -> [(&'static str, Option<[f32; 2]>); 4] {
+        [
+            ("radius", self.radius),
+            ("height", self.height),
+            ("mass", self.mass),
+            ("friction", self.friction),
+        ]
+    }
 }
 
 impl Default for PayloadConfig {
@@ -119,6 +176,7 @@ impl Default for PayloadConfig {
             height: 0.16,
             mass: 0.5,
             friction: 1.0,
+            randomize: PayloadRanges::default(),
         }
     }
 }
@@ -225,6 +283,8 @@ pub struct World {
     pub kd: [f32; 16],
     mass: f32,
     payload: Option<(RigidBodyHandle, PayloadConfig)>,
+    /// Every link body with its mass properties as loaded, for [`World::set_physical`].
+    nominal: Vec<(RigidBodyHandle, MassProperties)>,
     /// Reused displacement buffer, so a reset inside `step` allocates nothing.
     disp: Vec<f32>,
 }
@@ -307,6 +367,15 @@ impl World {
                 colliders[wheel_colliders[k]].set_shape(SharedShape::ball(r));
             }
         }
+        let nominal: Vec<(RigidBodyHandle, MassProperties)> = handles
+            .links
+            .iter()
+            .map(|l| {
+                // local_mprops is filled lazily by the first step; compute it now
+                bodies[l.body].recompute_mass_properties_from_colliders(&colliders);
+                (l.body, bodies[l.body].mass_properties().local_mprops)
+            })
+            .collect();
         let mut body_colliders = Vec::new();
         for (li, name) in link_names.iter().enumerate() {
             let slot = if name == &model.root {
@@ -363,6 +432,7 @@ impl World {
             act,
             mass,
             payload: None,
+            nominal,
             disp: Vec::new(),
         };
         w.configure_motors();
@@ -371,9 +441,57 @@ impl World {
         w
     }
 
-    /// Total mass of the robot (kg), as loaded.
+    /// Total mass of the robot (kg): as loaded, or as last set by [`World::set_physical`].
     pub fn mass(&self) -> f32 {
         self.mass
+    }
+
+    /// Number of link bodies (the length [`PhysicalVariation::inertia_scale`] may have).
+    pub fn link_count(&self) -> usize {
+        self.nominal.len()
+    }
+
+    /// Applies a startup variation of the physical parameters on top of the nominal model
+    /// (reference §10). Calling it again replaces the previous variation; it never compounds.
+    ///
+    /// The base mass changes by `base_mass_delta` with its inertia scaled by the same ratio;
+    /// the base COM moves by `base_com_offset` (base frame); each link's inertia tensor has
+    /// its diagonal (xx, yy, zz, link frame) scaled by `inertia_scale[link]`; the wheels get
+    /// `wheel_friction` and `wheel_restitution` (rapier averages them with the ground's).
+    ///
+    /// # Panics
+    /// If `inertia_scale` is neither empty nor [`World::link_count`] long.
+    pub fn set_physical(&mut self, v: &PhysicalVariation) {
+        assert!(
+            v.inertia_scale.is_empty() || v.inertia_scale.len() == self.nominal.len(),
+            "set_physical: inertia_scale length"
+        );
+        let mut total = 0.0;
+        for (k, &(h, nominal)) in self.nominal.iter().enumerate() {
+            let mut inertia = nominal.reconstruct_inertia_matrix();
+            if let Some(s) = v.inertia_scale.get(k) {
+                inertia.x_axis.x *= s[0];
+                inertia.y_axis.y *= s[1];
+                inertia.z_axis.z *= s[2];
+            }
+            let mut com = nominal.local_com;
+            let mut mass = nominal.mass();
+            if h == self.root {
+                let m = (mass + v.base_mass_delta).max(0.1 * mass);
+                inertia *= m / mass;
+                mass = m;
+                com += Vector::from_array(v.base_com_offset);
+            }
+            total += mass;
+            let props = MassProperties::with_inertia_matrix(com, mass, inertia);
+            self.bodies[h].set_additional_mass_properties(props, true);
+        }
+        self.mass = total;
+        for &c in &self.wheel_colliders {
+            let col = &mut self.colliders[c];
+            col.set_friction(v.wheel_friction);
+            col.set_restitution(v.wheel_restitution);
+        }
     }
 
     fn multibody(&self) -> &Multibody {
@@ -485,6 +603,32 @@ impl World {
             self.payload = Some((body, cfg.clone()));
         }
         self.reset_payload();
+    }
+
+    /// Gives the payload (added if there is none) the size, mass and friction of `cfg`, and puts
+    /// it back on the platform. The collider is edited in place: no allocation once it exists.
+    pub fn set_payload(&mut self, cfg: &PayloadConfig) {
+        let Some((h, _)) = self.payload.clone() else {
+            self.add_payload(cfg);
+            return;
+        };
+        let c = self.bodies[h].colliders()[0];
+        let col = &mut self.colliders[c];
+        col.set_shape(SharedShape::cylinder(cfg.height / 2.0, cfg.radius));
+        col.set_mass(cfg.mass);
+        col.set_friction(cfg.friction);
+        if let Some((_, stored)) = self.payload.as_mut() {
+            stored.radius = cfg.radius;
+            stored.height = cfg.height;
+            stored.mass = cfg.mass;
+            stored.friction = cfg.friction;
+        }
+        self.reset_payload();
+    }
+
+    /// The payload's current size, mass and friction, if there is one.
+    pub fn payload_config(&self) -> Option<&PayloadConfig> {
+        self.payload.as_ref().map(|(_, c)| c)
     }
 
     /// Puts the payload upright on the platform surface, at rest, aligned with the base.

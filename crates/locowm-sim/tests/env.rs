@@ -152,25 +152,41 @@ fn config_errors_name_the_field() {
     );
 }
 
-/// 10⁵ random-action control steps over the stage-1 grid (flat, Perlin, random) with full
-/// randomisation: no non-finite state reaches an observation. Slow: LOCOWM_SLOW_TESTS=1.
+/// 10⁵ random-action control steps with full randomisation, a quarter on each terrain (the
+/// stage-1 grid, the evaluation lanes, the success track with payloads, the transport grid with
+/// speed bumps): no non-finite state reaches an observation. Slow: LOCOWM_SLOW_TESTS=1.
 #[test]
 fn long_random_rollout_stays_finite() {
     if std::env::var("LOCOWM_SLOW_TESTS").as_deref() != Ok("1") {
         eprintln!("skipped: set LOCOWM_SLOW_TESTS=1");
         return;
     }
-    let mut e = Go2wVecEnv::new(EnvConfig::default(), model(), 20);
-    e.reset(9);
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
-    let mut resets = 0;
-    for _ in 0..5000 {
-        let a: Vec<f32> = (0..320).map(|_| rng.random_range(-3.0f32..3.0)).collect();
-        let out = e.step(&a);
-        assert!(out.obs.iter().chain(out.critic_obs).all(|v| v.is_finite()));
-        resets += out.info.nonfinite_resets;
+    for (terrain, payload) in [
+        (TerrainChoice::Stage1, false),
+        (TerrainChoice::EvalLanes, false),
+        (TerrainChoice::SuccessTrack, true),
+        (TerrainChoice::Transport, false),
+    ] {
+        let cfg = EnvConfig {
+            terrain,
+            payload: payload.then(locowm_sim::PayloadConfig::default),
+            ..EnvConfig::default()
+        };
+        let mut e = Go2wVecEnv::new(cfg, model(), 20);
+        e.reset(9);
+        let mut resets = 0;
+        for _ in 0..1250 {
+            let a: Vec<f32> = (0..320).map(|_| rng.random_range(-3.0f32..3.0)).collect();
+            let out = e.step(&a);
+            assert!(
+                out.obs.iter().chain(out.critic_obs).all(|v| v.is_finite()),
+                "{terrain:?}"
+            );
+            resets += out.info.nonfinite_resets;
+        }
+        assert_eq!(resets, 0, "{terrain:?}: non-finite states were reset");
     }
-    assert_eq!(resets, 0, "non-finite states were reset");
 }
 
 fn with_payload() -> EnvConfig {
@@ -236,4 +252,106 @@ fn a_scripted_push_moves_the_base_and_can_tip_the_payload() {
     }
     assert!(peak_vy > 0.2, "the push to the left had no effect: {peak_vy}");
     assert!(tipped, "a 400 N, 0.3 s shove should tip the payload");
+}
+
+/// Training draws a startup variation per robot within the reference ranges, the same ones
+/// again for the same seed, other ones for another seed; evaluation keeps the nominal robot.
+#[test]
+fn startup_randomisation_is_per_robot_and_seeded() {
+    let cfg = EnvConfig {
+        terrain: TerrainChoice::Flat,
+        ..Default::default()
+    };
+    let mut e = Go2wVecEnv::new(cfg, model(), 4);
+    e.reset(7);
+    let first: Vec<_> = (0..4).map(|i| e.physical(i).0.clone()).collect();
+    for (i, v) in first.iter().enumerate() {
+        let mass = e.physical(i).1;
+        assert!((mass - 19.806 - v.base_mass_delta).abs() < 1e-3, "{mass} {v:?}");
+        assert!((-1.0..2.0).contains(&v.base_mass_delta));
+        assert!(v.base_com_offset.iter().all(|c| c.abs() <= 0.05));
+        assert!(v.inertia_scale.iter().flatten().all(|s| (0.5..1.5).contains(s)));
+        assert!((0.4..2.0).contains(&v.wheel_friction) && (0.0..0.5).contains(&v.wheel_restitution));
+    }
+    assert_ne!(first[0], first[1], "robots differ");
+    e.reset(7);
+    assert_eq!(first[2], *e.physical(2).0, "same seed, same robot");
+    e.reset(8);
+    assert_ne!(first[2], *e.physical(2).0);
+    for _ in 0..50 {
+        assert!(e.step(&[0.1; 64]).reward.iter().all(|r| r.is_finite()));
+    }
+    let mut q = Go2wVecEnv::new(
+        EnvConfig {
+            randomization: Randomization::eval(),
+            ..quiet(Task::Transport, TerrainChoice::Flat)
+        },
+        model(),
+        2,
+    );
+    q.reset(7);
+    assert!((q.physical(1).1 - 19.806).abs() < 1e-3 && q.physical(1).0.inertia_scale.is_empty());
+}
+
+/// `[payload.randomize]` draws size, mass and friction per episode within its ranges; a bad
+/// range is a load error naming the field.
+#[test]
+fn payload_randomisation_draws_within_ranges() {
+    let text = r#"
+terrain = "flat"
+task = "transport"
+random_initial_episode_length = false
+[randomization]
+reset_yaw = false
+reset_velocity = false
+reset_joint_scale = false
+external_wrench = false
+actuator_gains = false
+pushes = false
+actuator_delay = false
+observation_noise = false
+base_mass = false
+base_com = false
+body_inertia = false
+wheel_material = false
+[payload]
+mass = 0.5
+[payload.randomize]
+radius = [0.025, 0.04]
+mass = [0.2, 1.0]
+"#;
+    let cfg = EnvConfig::from_toml_str(text, "p.toml").unwrap();
+    let mut e = Go2wVecEnv::new(cfg, model(), 3);
+    e.reset(3);
+    let mut radii = Vec::new();
+    for round in 0..2 {
+        for i in 0..3 {
+            let p = e.payload_config(i).unwrap();
+            assert!(
+                (0.025..0.04).contains(&p.radius) && (0.2..1.0).contains(&p.mass),
+                "{p:?}"
+            );
+            assert_eq!((p.height, p.friction), (0.16, 1.0), "fixed fields stay");
+            radii.push(p.radius);
+        }
+        if round == 0 {
+            e.reset(4);
+        }
+    }
+    assert!(radii.windows(2).all(|w| w[0] != w[1]), "{radii:?}");
+    for _ in 0..25 {
+        e.step(&[0.0; 48]);
+    }
+    let s = e.payload_status(0).unwrap();
+    assert!(!s.tipped, "a drawn payload rests on the platform");
+    let bad = text.replace("[0.2, 1.0]", "[1.0, 0.2]");
+    let err = EnvConfig::from_toml_str(&bad, "p.toml").unwrap_err().to_string();
+    assert!(
+        err.contains("p.toml") && err.contains("payload.randomize.mass"),
+        "{err}"
+    );
+    let err = EnvConfig::from_toml_str(&text.replace("radius =", "radios ="), "p.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("radios"), "{err}");
 }

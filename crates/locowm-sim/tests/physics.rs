@@ -2,7 +2,7 @@
 //! height, wheel load, v = ω·r.
 
 use locowm_sim::terrain::{HeightMap, TerrainGrid};
-use locowm_sim::{Actuation, Ground, PhysicsConfig, RobotModel, World, default_urdf};
+use locowm_sim::{Actuation, Ground, PhysicalVariation, PhysicsConfig, RobotModel, World, default_urdf};
 use rapier3d::prelude::*;
 
 fn standing_world() -> World {
@@ -106,6 +106,43 @@ fn wheels_carry_the_weight() {
     let fz = sum / 20.0;
     let mg = w.mass() * 9.81;
     assert!((fz - mg).abs() < 0.02 * mg, "Σ normal force {fz} vs m·g {mg}");
+}
+
+fn mean_wheel_load(w: &mut World) -> f32 {
+    let mut sum = 0.0;
+    for _ in 0..20 {
+        w.step();
+        sum += w.wheel_contact_forces().iter().map(|f| f.z).sum::<f32>();
+    }
+    sum / 20.0
+}
+
+/// A startup variation changes what the ground carries: +2 kg on the base weighs 2·g more, a
+/// shifted COM and scaled inertias leave the weight alone, and a second variation replaces
+/// the first instead of adding to it.
+#[test]
+fn physical_variation_changes_the_weight_and_does_not_compound() {
+    let mut w = standing_world();
+    let heavy = PhysicalVariation {
+        base_mass_delta: 2.0,
+        base_com_offset: [0.03, -0.02, 0.01],
+        inertia_scale: vec![[1.4, 0.6, 1.1]; w.link_count()],
+        wheel_friction: 0.7,
+        wheel_restitution: 0.2,
+    };
+    w.set_physical(&heavy);
+    assert!((w.mass() - 21.806).abs() < 0.01, "mass {}", w.mass());
+    settle(&mut w, 2.0);
+    let fz = mean_wheel_load(&mut w);
+    assert!((fz - 21.806 * 9.81).abs() < 0.02 * 21.806 * 9.81, "Σ normal force {fz}");
+    w.set_physical(&PhysicalVariation {
+        base_mass_delta: -1.0,
+        ..PhysicalVariation::default()
+    });
+    assert!((w.mass() - 18.806).abs() < 0.01, "replaces, not adds: {}", w.mass());
+    settle(&mut w, 1.0);
+    let fz = mean_wheel_load(&mut w);
+    assert!((fz - 18.806 * 9.81).abs() < 0.02 * 18.806 * 9.81, "Σ normal force {fz}");
 }
 
 /// Wheels ramped to 10 rad/s over 1 s roll at v = ω·r = 0.86 m/s (± 0.03), level.
