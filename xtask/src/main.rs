@@ -9,6 +9,8 @@ mod eval;
 mod reproduce;
 mod rollout;
 mod train;
+mod train_wm;
+mod wm_eval;
 
 /// rapier allocates inside every physics substep; mimalloc's per-thread heaps keep that
 /// from serialising the parallel environments.
@@ -47,6 +49,12 @@ commands:
                       in assets/checkpoints/ (one column per method); --train first trains (or
                       resumes) Stage 1 with the quick profile in runs/reproduce-stage1 and
                       evaluates that instead of the committed base policy
+  train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD]
+                      continue training a Stage-1 run's world model and Recon model on fresh
+                      rollouts of its frozen base policy (mean action + noise); new checkpoint
+  eval-wm --run <dir> [--envs N] [--steps N] [--seed S]
+                      the frozen world model and Recon model of a Stage-1 run on fresh
+                      rollouts of its base policy: R² per forecast step and substate group
   rollout --scenario <file.toml> --out <file.mcap>
                       one scripted Go2-W rollout (open-loop joint targets or a policy) logged to
                       MCAP: base pose/velocity/acceleration, joints, torques, wheel forces, payload
@@ -84,6 +92,14 @@ fn run() -> Result<()> {
         "reproduce-tables" => {
             release_or_reexec(&args)?;
             reproduce::run(rest)
+        }
+        "train-wm" => {
+            release_or_reexec(&args)?;
+            train_wm::run(rest)
+        }
+        "eval-wm" => {
+            release_or_reexec(&args)?;
+            wm_eval::run(rest)
         }
         "rollout" => {
             release_or_reexec(&args)?;

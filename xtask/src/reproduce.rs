@@ -36,7 +36,12 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     if train {
         let config = config.unwrap_or_else(|| "configs/stage1-quick.toml".into());
         let run_dir = PathBuf::from("runs/reproduce-stage1");
-        let mut targs = vec!["--config".to_string(), config, "--out".into(), run_dir.display().to_string()];
+        let mut targs = vec![
+            "--config".to_string(),
+            config,
+            "--out".into(),
+            run_dir.display().to_string(),
+        ];
         if run_dir.join("checkpoint.safetensors").exists() {
             eprintln!("resuming the Stage-1 run in {}", run_dir.display());
             targs.push("--resume".into());
@@ -98,7 +103,11 @@ mod tests {
 
     #[test]
     fn flags_are_checked() {
-        let e = |a: &[&str]| run(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap_err().to_string();
+        let e = |a: &[&str]| {
+            run(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+                .unwrap_err()
+                .to_string()
+        };
         assert!(e(&["--config", "x.toml"]).contains("only applies with --train"));
         assert!(e(&["--trials", "lots"]).contains("--trials"));
         assert!(e(&["--frobnicate"]).contains("--frobnicate"));

@@ -40,15 +40,15 @@ fn one() -> f32 {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Profile {
+pub(crate) struct Profile {
     run: RunConfig,
     #[serde(default)]
-    env: EnvConfig,
+    pub(crate) env: EnvConfig,
     #[serde(default)]
-    ppo: PpoConfig,
+    pub(crate) ppo: PpoConfig,
 }
 
-fn load_profile(path: &Path) -> Result<Profile> {
+pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let p: Profile = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e))?;
     let origin = path.display().to_string();
