@@ -2,10 +2,12 @@
 with the same gains, limits and time step as locowm-sim. Prints base pose and hip angles over
 time, to compare with `cargo test -p locowm-sim --test physics stand_still_long -- --nocapture`.
 
-usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m]
+usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m] [wheel_step_rad_s]
 
 With a bridge height, the +y half of the ground is raised by it (the one-sided bridge of the
 evaluation lanes) and the robot is dropped straddling the edge from 0.5 m above the bridge.
+With a wheel step, the wheel targets jump from 0 to it at t = 1 s through locowm-sim's 15 Hz
+first-order filter (α = 0.84816 per 20 ms control step), as `scenarios/drive-flat.toml` does.
 """
 import sys
 import numpy as np
@@ -14,6 +16,7 @@ import mujoco
 urdf = sys.argv[1] if len(sys.argv) > 1 else "assets/go2w.urdf"
 seconds = float(sys.argv[2]) if len(sys.argv) > 2 else 15.0
 bridge = float(sys.argv[3]) if len(sys.argv) > 3 else 0.0
+wheel_step = float(sys.argv[4]) if len(sys.argv) > 4 else 0.0
 spec = mujoco.MjSpec.from_file(urdf)
 spec.option.timestep = 0.005
 spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -50,10 +53,14 @@ assert abs(m.actuator_gainprm[0, 0] - 50.0) < 1e-9 and abs(m.actuator_biasprm[12
 print(f"mass {sum(m.body_mass):.3f} kg")
 steps = int(seconds / 0.005)
 for s in range(steps + 1):
-    if s % (300 if bridge == 0 else 20) == 0:
+    if s % 4 == 0 and s * 0.005 >= 1.0:
+        d.ctrl[12:] = 0.84816 * wheel_step + (1 - 0.84816) * d.ctrl[12:]
+    if s % (300 if bridge == 0 and wheel_step == 0 else 20 if wheel_step == 0 else 200) == 0:
         w, x, y, z = d.qpos[3:7]
         pitch = np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1, 1)))
         roll = np.degrees(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
         hips = [d.qpos[m.jnt_qposadr[m.joint(f"{l}_hip_joint").id]] for l in legs]
-        print(f"t {s*0.005:5.1f} x {d.qpos[0]:+.4f} y {d.qpos[1]:+.4f} z {d.qpos[2]:.4f} pitch {pitch:+.2f} roll {roll:+.2f} hips {np.round(hips, 3)}")
+        thigh = d.qpos[m.jnt_qposadr[m.joint("RR_thigh_joint").id]]
+        calf = d.qpos[m.jnt_qposadr[m.joint("RR_calf_joint").id]]
+        print(f"t {s*0.005:5.1f} vx {d.qvel[0]:+.2f} RR thigh/calf {thigh:.2f} {calf:.2f} x {d.qpos[0]:+.4f} y {d.qpos[1]:+.4f} z {d.qpos[2]:.4f} pitch {pitch:+.2f} roll {roll:+.2f} hips {np.round(hips, 3)}")
     mujoco.mj_step(m, d)
