@@ -1,5 +1,5 @@
 //! `cargo xtask train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD]
-//! [--seed S]`: continues training a Stage-1 run's world model and Recon model on fresh
+//! [--seed S] [--balance]`: continues training a Stage-1 run's world model and Recon model on fresh
 //! rollouts of its *frozen* base policy, acting with its mean action plus optional Gaussian
 //! noise. Stage 2 queries the world model with mean actions, while Stage 1 trains it on the
 //! exploration-noised actions of a policy that is still learning; this phase trains it on the
@@ -29,6 +29,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let envs: usize = flags.parsed("--envs")?.unwrap_or(64);
     let noise: f32 = flags.parsed("--action-noise")?.unwrap_or(0.1);
     let seed: u64 = flags.parsed("--seed")?.unwrap_or(77);
+    let balance = flags.switch("--balance");
     flags.finish()?;
     if envs == 0 || iterations == 0 || !(noise >= 0.0 && noise.is_finite()) {
         bail!("--envs and --iterations must be ≥ 1 and --action-noise a non-negative number");
@@ -74,6 +75,13 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
         let targets = rollout_targets(&recorded, &done, envs, wm.model.horizon());
         let rt = recon_targets(&recorded, envs);
+        if balance && it == 0 {
+            // weight each component by 1 / its variance (mean weight 1), from this rollout
+            let w = inverse_variance_weights(&recorded);
+            wm.component_weights = w;
+            recon.component_weights = w;
+            bar.println(format!("component weights {w:.3?}"));
+        }
         // held out: this rollout, before training on it
         wm.model.predict(&obs, &act, n, &mut pred);
         r2_wm.push(r_squared_pooled(&pred, &targets, 4..5, 6..9));
@@ -119,7 +127,8 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         "method": "Base Policy",
         "stage1_run": dir.display().to_string(),
         "world_model_polish": {"iterations": iterations, "envs": envs, "steps_per_env": steps,
-                               "action_noise": noise, "seed": seed},
+                               "action_noise": noise, "seed": seed, "balanced_loss": balance,
+                               "component_weights": wm.component_weights.to_vec()},
         "sha256": files,
     });
     atomic_write(
@@ -130,8 +139,35 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     Ok(())
 }
 
+/// `1 / var` per substate component over `recorded` (`n × 9`), scaled to mean 1.
+fn inverse_variance_weights(recorded: &[f32]) -> [f32; 9] {
+    let n = (recorded.len() / 9).max(1) as f64;
+    let inv: [f64; 9] = std::array::from_fn(|c| {
+        let col = recorded.iter().skip(c).step_by(9).map(|&v| v as f64);
+        let mean = col.clone().sum::<f64>() / n;
+        let var = col.map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        1.0 / var.max(1e-8)
+    });
+    let m = inv.iter().sum::<f64>() / 9.0;
+    std::array::from_fn(|c| (inv[c] / m) as f32)
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn inverse_variance_weights_by_hand() {
+        // component 0 alternates ±1 (var 1), component 1 ±2 (var 4), the rest ±1
+        let mut rec = Vec::new();
+        for k in 0..4 {
+            let s = if k % 2 == 0 { 1.0 } else { -1.0 };
+            rec.extend([s, 2.0 * s, s, s, s, s, s, s, s]);
+        }
+        let w = super::inverse_variance_weights(&rec);
+        // 1/var = [1, 0.25, 1 ×7], mean 8.25/9
+        let m = 8.25 / 9.0;
+        assert!((w[0] - 1.0 / m).abs() < 1e-5 && (w[1] - 0.25 / m).abs() < 1e-5, "{w:?}");
+    }
+
     use super::*;
 
     #[test]

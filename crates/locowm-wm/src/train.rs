@@ -73,6 +73,9 @@ pub struct WorldModelTrainer {
     pub learning_rate: f32,
     /// Global gradient-norm clip.
     pub max_grad_norm: f32,
+    /// Weight of each of the 9 substate components in the loss (all 1: the paper's plain
+    /// masked MSE on the scaled targets).
+    pub component_weights: [f32; SUBSTATE_DIM],
     grads: Vec<f32>,
     ws: MlpWorkspace,
     input: Vec<f32>,
@@ -92,6 +95,7 @@ impl WorldModelTrainer {
             adam: Adam::new(n),
             learning_rate: 1e-3,
             max_grad_norm: 1.0,
+            component_weights: [1.0; SUBSTATE_DIM],
             grads: vec![0.0; n],
             input: Vec::new(),
             target: Vec::new(),
@@ -158,10 +162,10 @@ impl WorldModelTrainer {
                 for r in 0..mb * t.horizon {
                     let span = r * SUBSTATE_DIM..(r + 1) * SUBSTATE_DIM;
                     if self.mask[r] {
-                        for j in span {
-                            let e = pred[j] - self.target[j];
-                            loss += (e * e) as f64;
-                            self.dout[j] = 2.0 * e / denom;
+                        for (c, j) in span.enumerate() {
+                            let (e, w) = (pred[j] - self.target[j], self.component_weights[c]);
+                            loss += (w * e * e) as f64;
+                            self.dout[j] = 2.0 * w * e / denom;
                         }
                     } else {
                         self.dout[span].fill(0.0);
@@ -323,6 +327,36 @@ mod tests {
             "o at (t=1, e=0) targets the record of (t=0, e=0)"
         );
         assert_eq!(t.targets[5 * 9], 3.0);
+    }
+
+    /// Component weights scale each component's squared error: with zero targets the first
+    /// step's loss is Σ_c w_c·p_c² / (9·rows), p the prediction before the step.
+    #[test]
+    fn component_weights_scale_the_loss() {
+        let mut rng = Rng::seed_from_u64(3);
+        let (od, ad, n) = (4usize, 2usize, 8usize);
+        let obs: Vec<f32> = (0..n * od).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        let act: Vec<f32> = (0..n * ad).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        let t = RolloutTargets {
+            horizon: 1,
+            targets: vec![0.0; n * 9],
+            mask: vec![true; n],
+        };
+        let net = Mlp::new(&MlpConfig::new(&[od + ad, 8, 9]), &mut rng);
+        let mut model = WorldModel::new(net, od).unwrap();
+        let mut pred = vec![0.0f32; n * 9];
+        use crate::SubstatePredictor;
+        model.predict(&obs, &act, n, &mut pred);
+        let w: [f32; 9] = [2.0, 0.0, 1.0, 0.5, 0.0, 3.0, 1.0, 1.0, 0.25];
+        let want: f64 = pred
+            .chunks(9)
+            .map(|p| p.iter().zip(&w).map(|(x, w)| (w * x * x) as f64).sum::<f64>())
+            .sum::<f64>()
+            / (9 * n) as f64;
+        let mut tr = WorldModelTrainer::new(model);
+        tr.component_weights = w;
+        let loss = tr.train(&obs, &act, &t, 1, 1, &mut Rng::seed_from_u64(0));
+        assert!((loss as f64 - want).abs() < 1e-5 * want.max(1e-3), "{loss} vs {want}");
     }
 
     /// A learnable map (targets a linear function of the inputs) drives the loss down and R²
