@@ -56,6 +56,39 @@ fn write_all<T: Serialize>(
     Ok(())
 }
 
+/// The signature shared by the protocols.
+type Protocol<T> = fn(
+    &mut dyn locowm_adapter::Controller,
+    RobotModel,
+    &EvalOptions,
+    &mut dyn FnMut(usize, usize),
+) -> std::result::Result<Vec<T>, String>;
+
+/// Runs `protocol` on every loaded controller, one progress bar each.
+fn run_methods<T>(
+    loaded: &mut [locowm_eval::checkpoint::LoadedController],
+    model: &RobotModel,
+    opts: &EvalOptions,
+    protocol: Protocol<T>,
+) -> Result<Vec<MethodTrials<T>>> {
+    let mut methods = Vec::new();
+    for c in loaded {
+        let b = bar(0, &c.label);
+        let trials = protocol(c.controller.as_mut(), model.clone(), opts, &mut |done, total| {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+        })
+        .map_err(|e| anyhow::anyhow!("{}: {e}", c.dir.display()))?;
+        b.finish();
+        methods.push(MethodTrials {
+            label: c.label.clone(),
+            checkpoint: c.dir.display().to_string(),
+            trials,
+        });
+    }
+    Ok(methods)
+}
+
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
     let suite = flags.value("--suite")?.context("--suite terrain|success is required")?;
@@ -94,22 +127,8 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let model = RobotModel::load(&default_urdf())?;
     let t0 = Instant::now();
     if suite == "terrain" || suite == "flat" {
-        let run_drive = if suite == "flat" { run_flat } else { run_leveling };
-        let mut methods = Vec::new();
-        for c in &mut loaded {
-            let b = bar(0, &c.label);
-            let trials = run_drive(c.controller.as_mut(), model.clone(), &opts, &mut |done, total| {
-                b.set_length(total as u64);
-                b.set_position(done as u64);
-            })
-            .map_err(|e| anyhow::anyhow!("{}: {e}", c.dir.display()))?;
-            b.finish();
-            methods.push(MethodTrials {
-                label: c.label.clone(),
-                checkpoint: c.dir.display().to_string(),
-                trials,
-            });
-        }
+        let protocol: Protocol<_> = if suite == "flat" { run_flat } else { run_leveling };
+        let methods = run_methods(&mut loaded, &model, &opts, protocol)?;
         let report = Report {
             suite,
             options: opts,
@@ -141,21 +160,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             println!("{md}");
         }
     } else {
-        let mut methods = Vec::new();
-        for c in &mut loaded {
-            let b = bar(0, &c.label);
-            let trials = run_success(c.controller.as_mut(), model.clone(), &opts, &mut |done, total| {
-                b.set_length(total as u64);
-                b.set_position(done as u64);
-            })
-            .map_err(|e| anyhow::anyhow!("{}: {e}", c.dir.display()))?;
-            b.finish();
-            methods.push(MethodTrials {
-                label: c.label.clone(),
-                checkpoint: c.dir.display().to_string(),
-                trials,
-            });
-        }
+        let methods = run_methods(&mut loaded, &model, &opts, run_success)?;
         let report = Report {
             suite,
             options: opts,
@@ -197,11 +202,7 @@ mod tests {
 
     #[test]
     fn bad_arguments_are_errors() {
-        let e = |a: &[&str]| {
-            run(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>())
-                .unwrap_err()
-                .to_string()
-        };
+        let e = |a: &[&str]| crate::error_of(run, a);
         assert!(e(&[]).contains("--suite"));
         assert!(e(&["--suite", "moon"]).contains("expected terrain, success or flat"));
         assert!(e(&["--suite", "terrain"]).contains("--controller"));

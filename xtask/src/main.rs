@@ -126,6 +126,16 @@ fn release_or_reexec(args: &[String]) -> Result<()> {
     std::process::exit(status.code().unwrap_or(1));
 }
 
+/// The error message of a subcommand run with `args` (tests of argument checking).
+#[cfg(test)]
+pub(crate) fn error_of(run: fn(&[String]) -> Result<()>, args: &[&str]) -> String {
+    let args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+    match run(&args) {
+        Ok(()) => panic!("{args:?} was accepted"),
+        Err(e) => format!("{e:#}"),
+    }
+}
+
 /// A tiny flag parser: `--name value` and boolean `--name`; anything unknown is an error.
 pub(crate) struct Flags {
     args: Vec<String>,

@@ -103,11 +103,7 @@ mod tests {
 
     #[test]
     fn flags_are_checked() {
-        let e = |a: &[&str]| {
-            run(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>())
-                .unwrap_err()
-                .to_string()
-        };
+        let e = |a: &[&str]| crate::error_of(run, a);
         assert!(e(&["--config", "x.toml"]).contains("only applies with --train"));
         assert!(e(&["--trials", "lots"]).contains("--trials"));
         assert!(e(&["--frobnicate"]).contains("--frobnicate"));

@@ -63,7 +63,43 @@ pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
     Ok(p)
 }
 
-fn sha256_hex(bytes: &[u8]) -> String {
+/// A Stage-1 run (or checkpoint) directory: its training profile, base policy and the two
+/// substate models, width-checked.
+pub(crate) struct Stage1 {
+    pub(crate) profile: Profile,
+    pub(crate) actor: locowm_nn::Mlp,
+    pub(crate) world_model: WorldModelTrainer,
+    pub(crate) recon: WorldModelTrainer,
+}
+
+pub(crate) fn load_stage1(dir: &Path) -> Result<Stage1> {
+    let profile = load_profile(&dir.join("config.toml"))?;
+    let actor = locowm_nn::Mlp::load(&dir.join("actor.safetensors"))?;
+    let (od, ad) = (locowm_sim::POLICY_OBS, locowm_sim::ACTIONS);
+    if actor.input_dim() != od || actor.output_dim() != ad {
+        bail!("{}: actor.safetensors: expected a {od}→{ad} network", dir.display());
+    }
+    let mut models = Vec::new();
+    for f in ["world_model.safetensors", "recon_model.safetensors"] {
+        let path = dir.join(f);
+        let mut t = WorldModelTrainer::new(WorldModel::load(&path)?);
+        t.load(&path)?;
+        if t.model.obs_dim() != od || t.model.action_dim() != ad {
+            bail!("{}: expected inputs {od} + {ad}", path.display());
+        }
+        models.push(t);
+    }
+    let recon = models.pop().expect("two models");
+    let world_model = models.pop().expect("two models");
+    Ok(Stage1 {
+        profile,
+        actor,
+        world_model,
+        recon,
+    })
+}
+
+pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 

@@ -9,11 +9,10 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use locowm_nn::{Mlp, Parallelism, Rng, SeedableRng, atomic_write, standard_normal};
+use locowm_nn::{Parallelism, Rng, SeedableRng, atomic_write, standard_normal};
 use locowm_ppo::mix_seed;
 use locowm_sim::{Go2wVecEnv, RobotModel, default_urdf};
-use locowm_wm::{SubstatePredictor, WorldModel, WorldModelTrainer, r_squared_pooled, recon_targets, rollout_targets};
-use sha2::{Digest, Sha256};
+use locowm_wm::{SubstatePredictor, r_squared_pooled, recon_targets, rollout_targets};
 
 use crate::Flags;
 
@@ -37,17 +36,14 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     if out == dir {
         bail!("--out must differ from --run: the Stage-1 checkpoint stays as it was");
     }
-    let profile = crate::train::load_profile(&dir.join("config.toml"))?;
+    let crate::train::Stage1 {
+        profile,
+        actor,
+        world_model: mut wm,
+        mut recon,
+    } = crate::train::load_stage1(&dir)?;
     let steps = profile.ppo.steps_per_env;
-    let actor = Mlp::load(&dir.join("actor.safetensors"))?;
-    let mut wm = WorldModelTrainer::new(WorldModel::load(&dir.join("world_model.safetensors"))?);
-    wm.load(&dir.join("world_model.safetensors"))?;
-    let mut recon = WorldModelTrainer::new(WorldModel::load(&dir.join("recon_model.safetensors"))?);
-    recon.load(&dir.join("recon_model.safetensors"))?;
     let (od, ad) = (locowm_sim::POLICY_OBS, locowm_sim::ACTIONS);
-    if actor.input_dim() != od || actor.output_dim() != ad {
-        bail!("{}: actor.safetensors: expected {od}→{ad}", dir.display());
-    }
     let mut env = Go2wVecEnv::new(profile.env.clone(), RobotModel::load(&default_urdf())?, envs);
     env.reset(seed);
     let n = steps * envs;
@@ -117,11 +113,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         "recon_model.safetensors",
         "recon_model.adam.safetensors",
     ] {
-        let digest: String = Sha256::digest(std::fs::read(out.join(f))?)
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
-        files.insert(f.into(), digest.into());
+        files.insert(f.into(), crate::train::sha256_hex(&std::fs::read(out.join(f))?).into());
     }
     let manifest = serde_json::json!({
         "method": "Base Policy",
@@ -172,11 +164,7 @@ mod tests {
 
     #[test]
     fn bad_arguments_are_errors() {
-        let e = |a: &[&str]| {
-            run(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>())
-                .unwrap_err()
-                .to_string()
-        };
+        let e = |a: &[&str]| crate::error_of(run, a);
         assert!(e(&[]).contains("--run"));
         assert!(e(&["--run", "a"]).contains("--out"));
         assert!(e(&["--run", "a", "--out", "a"]).contains("must differ"));

@@ -6,9 +6,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use locowm_nn::{Mlp, Parallelism, atomic_write};
+use locowm_nn::{Parallelism, atomic_write};
 use locowm_sim::{Go2wVecEnv, RobotModel, default_urdf};
-use locowm_wm::{SubstatePredictor, WorldModel, r_squared_pooled, recon_targets, rollout_targets};
+use locowm_wm::{SubstatePredictor, r_squared_pooled, recon_targets, rollout_targets};
 
 use crate::Flags;
 
@@ -33,17 +33,14 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     if envs == 0 || steps < 10 {
         bail!("--envs must be ≥ 1 and --steps ≥ 10");
     }
-    let profile = crate::train::load_profile(&dir.join("config.toml"))?;
-    let actor = Mlp::load(&dir.join("actor.safetensors"))?;
-    let mut wm = WorldModel::load(&dir.join("world_model.safetensors"))?;
-    let mut recon = WorldModel::load(&dir.join("recon_model.safetensors"))?;
+    let crate::train::Stage1 {
+        profile,
+        actor,
+        world_model,
+        recon,
+    } = crate::train::load_stage1(&dir)?;
+    let (mut wm, mut recon) = (world_model.model, recon.model);
     let (od, ad) = (locowm_sim::POLICY_OBS, locowm_sim::ACTIONS);
-    if actor.input_dim() != od || actor.output_dim() != ad || wm.obs_dim() != od || recon.obs_dim() != od {
-        bail!(
-            "{}: expected a {od}→{ad} actor and world models over the same observation",
-            dir.display()
-        );
-    }
     let mut env = Go2wVecEnv::new(profile.env.clone(), RobotModel::load(&default_urdf())?, envs);
     env.reset(seed);
     let n = steps * envs;
@@ -115,11 +112,7 @@ mod tests {
 
     #[test]
     fn bad_arguments_are_errors() {
-        let e = |a: &[&str]| {
-            run(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>())
-                .unwrap_err()
-                .to_string()
-        };
+        let e = |a: &[&str]| crate::error_of(run, a);
         assert!(e(&[]).contains("--run"));
         assert!(e(&["--run", "a", "--steps", "3"]).contains("--steps"));
         assert!(e(&["--run", "/no/such/run"]).contains("/no/such/run/config.toml"));
