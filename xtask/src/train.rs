@@ -31,6 +31,64 @@ struct RunConfig {
     init_std: f32,
 }
 
+/// `[wm]` section: how the world model and the Recon model learn during Stage 1. The defaults
+/// are the paper's: the plain masked MSE, 5 epochs × 4 minibatches on the current rollout.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct WmConfig {
+    /// Weight each of the 9 substate components by 1 / its running variance (mean weight 1),
+    /// so the raw acceleration does not drown the gravity and rate terms (docs/decisions.md).
+    #[serde(default)]
+    pub(crate) balance: bool,
+    /// Rollouts kept for training: 1 = the current rollout only (the paper).
+    #[serde(default = "one_usize")]
+    pub(crate) replay: usize,
+    #[serde(default = "five")]
+    pub(crate) epochs: usize,
+    #[serde(default = "four")]
+    pub(crate) minibatches: usize,
+}
+
+impl Default for WmConfig {
+    fn default() -> Self {
+        Self {
+            balance: false,
+            replay: 1,
+            epochs: 5,
+            minibatches: 4,
+        }
+    }
+}
+
+/// `[select]` section: keep the best base policy by a flat-ground tracking validation run at
+/// every checkpoint (`<out>/best/`). Empty `speeds` turns it off.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct SelectConfig {
+    /// Target speeds of the validation drives, m/s (each a 2.5 s ramp, 15 s measured).
+    #[serde(default)]
+    pub(crate) speeds: Vec<f32>,
+    /// Robots per speed.
+    #[serde(default = "four")]
+    pub(crate) trials: usize,
+    /// Seed of the validation drives (the evaluation suites use seed 1).
+    #[serde(default = "validation_seed")]
+    pub(crate) seed: u64,
+}
+
+fn one_usize() -> usize {
+    1
+}
+fn five() -> usize {
+    5
+}
+fn four() -> usize {
+    4
+}
+fn validation_seed() -> u64 {
+    9001
+}
+
 fn hidden() -> Vec<usize> {
     vec![512, 256, 128]
 }
@@ -46,6 +104,10 @@ pub(crate) struct Profile {
     pub(crate) env: EnvConfig,
     #[serde(default)]
     pub(crate) ppo: PpoConfig,
+    #[serde(default)]
+    pub(crate) wm: WmConfig,
+    #[serde(default)]
+    pub(crate) select: SelectConfig,
 }
 
 pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
@@ -59,6 +121,23 @@ pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
     }
     if p.run.num_envs * p.ppo.steps_per_env < p.ppo.minibatches {
         bail!("{origin}: ppo.minibatches exceeds the rollout size");
+    }
+    let w = &p.wm;
+    if !(1..=64).contains(&w.replay) {
+        bail!("{origin}: wm.replay must be 1..=64 rollouts, got {}", w.replay);
+    }
+    if w.epochs == 0 || w.minibatches == 0 {
+        bail!("{origin}: wm.epochs and wm.minibatches must be at least 1");
+    }
+    if p.run.num_envs * p.ppo.steps_per_env < w.minibatches {
+        bail!("{origin}: wm.minibatches exceeds the rollout size");
+    }
+    let sel = &p.select;
+    if let Some(v) = sel.speeds.iter().find(|v| !(v.is_finite() && v.abs() <= 3.0 && **v != 0.0)) {
+        bail!("{origin}: select.speeds: {v} is not a speed in [−3, 3] m/s other than 0");
+    }
+    if !sel.speeds.is_empty() && !(1..=256).contains(&sel.trials) {
+        bail!("{origin}: select.trials must be 1..=256, got {}", sel.trials);
     }
     Ok(p)
 }
@@ -156,7 +235,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     )?;
 
     let model = RobotModel::load(&default_urdf())?;
-    let env = SimEnv::new(Go2wVecEnv::new(profile.env.clone(), model, profile.run.num_envs));
+    let env = SimEnv::new(Go2wVecEnv::new(profile.env.clone(), model.clone(), profile.run.num_envs));
     let critic_dim = env.inner.critic_dim();
     let mut rng = Rng::seed_from_u64(profile.run.seed ^ 0xAC);
     let mut actor = vec![262];
@@ -187,11 +266,23 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let (n, steps) = (profile.run.num_envs, profile.ppo.steps_per_env);
     let mut recorded = vec![0.0f32; steps * n * 9];
     let mut pred: Vec<f32> = Vec::new();
+    let wcfg = profile.wm.clone();
+    let mut replay = Replay::new(wcfg.replay, steps * n, wm.model.horizon());
+    let stats_path = out.join("wm_balance.json");
+    let mut stats = if resume && stats_path.exists() {
+        let text = std::fs::read_to_string(&stats_path)?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not a substate-statistics file", stats_path.display()))?
+    } else {
+        SubstateStats::default()
+    };
     let csv_path = out.join("log.csv");
+    let val_path = out.join("validation.csv");
     if resume {
         // Rows written after the last checkpoint belong to iterations that will run again.
         truncate_log(&csv_path, runner.iteration)?;
+        truncate_log(&val_path, runner.iteration)?;
     }
+    let mut best = if resume { best_score(&out.join("best"))? } else { None };
     let mut csv = std::fs::OpenOptions::new().create(true).append(true).open(&csv_path)?;
     if csv.metadata()?.len() == 0 {
         writeln!(
@@ -216,9 +307,17 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         pred.resize(batch * 9, 0.0);
         recon.model.predict(&st.obs, &st.actions, batch, &mut pred);
         let r2_recon = r_squared_pooled(&pred, &recon_t, 0..1, 6..9);
+        if wcfg.balance {
+            stats.push_rows(&recorded);
+            wm.component_weights = stats.weights();
+            recon.component_weights = wm.component_weights;
+        }
+        replay.push(&st.obs, &st.actions, &targets, &recon_t);
+        let m = replay.len();
+        let (obs_r, act_r) = (&replay.obs[..m * 262], &replay.actions[..m * 16]);
         let mut wrng = Rng::seed_from_u64(mix_seed(seed ^ 0x77, runner.iteration));
-        let wm_loss = wm.train(&st.obs, &st.actions, &targets, 5, 4, &mut wrng);
-        let recon_loss = recon.train(&st.obs, &st.actions, &recon_t, 5, 4, &mut wrng);
+        let wm_loss = wm.train(obs_r, act_r, &replay.wm, wcfg.epochs, wcfg.minibatches, &mut wrng);
+        let recon_loss = recon.train(obs_r, act_r, &replay.recon, wcfg.epochs, wcfg.minibatches, &mut wrng);
         let wm_s = t_wm.elapsed().as_secs_f32();
         let u = &log.update;
         writeln!(
@@ -254,6 +353,9 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             runner.ac.actor.save(&out.join("actor.safetensors"))?;
             wm.save(&wm_path)?;
             recon.save(&recon_path)?;
+            if wcfg.balance {
+                atomic_write(&stats_path, serde_json::to_string(&stats)?.as_bytes())?;
+            }
             let mut files = serde_json::Map::new();
             for f in [
                 "checkpoint.safetensors",
@@ -288,6 +390,22 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
                 runner.iteration, log.mean_return, log.mean_length
             ));
             say(log.term_table());
+            if !profile.select.speeds.is_empty() {
+                let v = validate(&runner.ac.actor, &model, &profile.select)?;
+                append_validation(&val_path, runner.iteration, &v)?;
+                let better = v.falls == 0 && v.score.is_finite() && best.is_none_or(|b| v.score < b);
+                say(format!(
+                    "validation (flat, speeds {:?}): tracking RMS {:.3} m/s, {} fall(s){}",
+                    profile.select.speeds,
+                    v.score,
+                    v.falls,
+                    if better { " — new best, written to best/" } else { "" }
+                ));
+                if better {
+                    export_best(&out, &profile, &runner, &wm, &recon, &actor, &critic, &v)?;
+                    best = Some(v.score);
+                }
+            }
         }
     }
     bar.finish();
@@ -297,6 +415,190 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         runner.env_steps,
         ckpt.display()
     );
+    Ok(())
+}
+
+/// Running mean and variance of the 9 substate components (Welford), for the balanced loss.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub(crate) struct SubstateStats {
+    count: f64,
+    mean: [f64; 9],
+    m2: [f64; 9],
+}
+
+impl SubstateStats {
+    /// Adds every 9-value row of `rows`.
+    pub(crate) fn push_rows(&mut self, rows: &[f32]) {
+        for r in rows.chunks_exact(9) {
+            self.count += 1.0;
+            for (c, &x) in r.iter().enumerate() {
+                let x = x as f64;
+                let d = x - self.mean[c];
+                self.mean[c] += d / self.count;
+                self.m2[c] += d * (x - self.mean[c]);
+            }
+        }
+    }
+
+    /// `1 / var` per component (population variance), scaled to mean 1; all 1 before data.
+    pub(crate) fn weights(&self) -> [f32; 9] {
+        if self.count == 0.0 {
+            return [1.0; 9];
+        }
+        let inv: [f64; 9] = std::array::from_fn(|c| 1.0 / (self.m2[c] / self.count).max(1e-8));
+        let m = inv.iter().sum::<f64>() / 9.0;
+        std::array::from_fn(|c| (inv[c] / m) as f32)
+    }
+}
+
+/// The last `slots` rollouts of observations, actions and both models' targets, in
+/// preallocated rings (filled in order, so the first `len()` samples are the valid ones).
+struct Replay {
+    slots: usize,
+    per: usize,
+    filled: usize,
+    next: usize,
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    wm: locowm_wm::RolloutTargets,
+    recon: locowm_wm::RolloutTargets,
+}
+
+impl Replay {
+    fn new(slots: usize, per: usize, horizon: usize) -> Self {
+        let m = slots * per;
+        let t = |h: usize| locowm_wm::RolloutTargets {
+            horizon: h,
+            targets: vec![0.0; m * h * 9],
+            mask: vec![false; m * h],
+        };
+        Self {
+            slots,
+            per,
+            filled: 0,
+            next: 0,
+            obs: vec![0.0; m * 262],
+            actions: vec![0.0; m * 16],
+            wm: t(horizon),
+            recon: t(1),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.filled * self.per
+    }
+
+    fn push(&mut self, obs: &[f32], actions: &[f32], wm: &locowm_wm::RolloutTargets, recon: &locowm_wm::RolloutTargets) {
+        let (k, p) = (self.next, self.per);
+        self.obs[k * p * 262..(k + 1) * p * 262].copy_from_slice(&obs[..p * 262]);
+        self.actions[k * p * 16..(k + 1) * p * 16].copy_from_slice(&actions[..p * 16]);
+        for (dst, src) in [(&mut self.wm, wm), (&mut self.recon, recon)] {
+            let h = dst.horizon;
+            dst.targets[k * p * h * 9..(k + 1) * p * h * 9].copy_from_slice(&src.targets);
+            dst.mask[k * p * h..(k + 1) * p * h].copy_from_slice(&src.mask);
+        }
+        self.next = (k + 1) % self.slots;
+        self.filled = (self.filled + 1).min(self.slots);
+    }
+}
+
+/// Result of one validation pass of a base policy.
+struct Validation {
+    /// Mean tracking RMS over all drives, m/s.
+    score: f32,
+    falls: usize,
+    /// Mean tracking RMS per speed.
+    per_speed: Vec<f32>,
+}
+
+/// Flat-ground drives at each `select.speeds` with the actor's mean action.
+fn validate(actor: &locowm_nn::Mlp, model: &RobotModel, sel: &SelectConfig) -> Result<Validation> {
+    let mut ctl = locowm_adapter::MlpController::new(actor.clone());
+    let (mut all, mut per_speed, mut falls) = (Vec::new(), Vec::new(), 0);
+    for &speed in &sel.speeds {
+        let opts = locowm_eval::protocol::EvalOptions {
+            trials: sel.trials,
+            seed: sel.seed,
+            speed,
+            ramp_s: 2.5,
+        };
+        let trials = locowm_eval::protocol::run_flat(&mut ctl, model.clone(), &opts, &mut |_, _| {})
+            .map_err(|e| anyhow::anyhow!("validation: {e}"))?;
+        falls += trials.iter().filter(|t| t.fell).count();
+        let e: Vec<f32> = trials.iter().map(|t| t.e_track).collect();
+        per_speed.push(e.iter().sum::<f32>() / e.len() as f32);
+        all.extend(e);
+    }
+    Ok(Validation {
+        score: all.iter().sum::<f32>() / all.len().max(1) as f32,
+        falls,
+        per_speed,
+    })
+}
+
+fn append_validation(path: &Path, iteration: u64, v: &Validation) -> Result<()> {
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+    if f.metadata()?.len() == 0 {
+        let cols: Vec<String> = (0..v.per_speed.len()).map(|k| format!("e_track_speed{k}")).collect();
+        writeln!(f, "iteration,e_track_mean,falls,{}", cols.join(","))?;
+    }
+    let cols: Vec<String> = v.per_speed.iter().map(|e| e.to_string()).collect();
+    writeln!(f, "{iteration},{},{},{}", v.score, v.falls, cols.join(","))?;
+    Ok(())
+}
+
+/// The validation score recorded in `dir/manifest.json`, if a best export exists.
+fn best_score(dir: &Path) -> Result<Option<f32>> {
+    let path = dir.join("manifest.json");
+    if !path.exists() {
+        return Ok(None);
+    }
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path)?)
+        .with_context(|| format!("{}: not JSON", path.display()))?;
+    let s = v
+        .pointer("/selection/e_track_mean")
+        .and_then(|x| x.as_f64())
+        .with_context(|| format!("{}: field selection.e_track_mean missing", path.display()))?;
+    Ok(Some(s as f32))
+}
+
+/// Writes the current actor and both substate models as a Stage-1 checkpoint directory
+/// `out/best/` (config, sha256 manifest with the selection figures); each file atomically.
+#[allow(clippy::too_many_arguments)]
+fn export_best(
+    out: &Path,
+    profile: &Profile,
+    runner: &OnPolicyRunner<SimEnv, MlpActorCritic>,
+    wm: &WorldModelTrainer,
+    recon: &WorldModelTrainer,
+    actor: &[usize],
+    critic: &[usize],
+    v: &Validation,
+) -> Result<()> {
+    let dir = out.join("best");
+    std::fs::create_dir_all(&dir)?;
+    atomic_write(&dir.join("config.toml"), toml::to_string(profile)?.as_bytes())?;
+    runner.ac.actor.save(&dir.join("actor.safetensors"))?;
+    wm.save(&dir.join("world_model.safetensors"))?;
+    recon.save(&dir.join("recon_model.safetensors"))?;
+    let mut files = serde_json::Map::new();
+    for f in [
+        "actor.safetensors",
+        "world_model.safetensors",
+        "world_model.adam.safetensors",
+        "recon_model.safetensors",
+        "recon_model.adam.safetensors",
+    ] {
+        files.insert(f.into(), sha256_hex(&std::fs::read(dir.join(f))?).into());
+    }
+    let manifest = serde_json::json!({
+        "iteration": runner.iteration, "env_steps": runner.env_steps, "sha256": files,
+        "actor": actor, "critic": critic, "git_revision": git_revision(),
+        "selection": {"rule": "lowest mean flat-ground tracking RMS over select.speeds with no fall, checked at every checkpoint",
+                      "speeds": profile.select.speeds, "trials": profile.select.trials, "seed": profile.select.seed,
+                      "e_track_mean": v.score, "e_track_per_speed": v.per_speed},
+    });
+    atomic_write(&dir.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
     Ok(())
 }
 

@@ -73,7 +73,9 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         let rt = recon_targets(&recorded, envs);
         if balance && it == 0 {
             // weight each component by 1 / its variance (mean weight 1), from this rollout
-            let w = inverse_variance_weights(&recorded);
+            let mut stats = crate::train::SubstateStats::default();
+            stats.push_rows(&recorded);
+            let w = stats.weights();
             wm.component_weights = w;
             recon.component_weights = w;
             bar.println(format!("component weights {w:.3?}"));
@@ -131,30 +133,21 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// `1 / var` per substate component over `recorded` (`n × 9`), scaled to mean 1.
-fn inverse_variance_weights(recorded: &[f32]) -> [f32; 9] {
-    let n = (recorded.len() / 9).max(1) as f64;
-    let inv: [f64; 9] = std::array::from_fn(|c| {
-        let col = recorded.iter().skip(c).step_by(9).map(|&v| v as f64);
-        let mean = col.clone().sum::<f64>() / n;
-        let var = col.map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-        1.0 / var.max(1e-8)
-    });
-    let m = inv.iter().sum::<f64>() / 9.0;
-    std::array::from_fn(|c| (inv[c] / m) as f32)
-}
-
 #[cfg(test)]
 mod tests {
     #[test]
     fn inverse_variance_weights_by_hand() {
+        assert_eq!(crate::train::SubstateStats::default().weights(), [1.0; 9]);
         // component 0 alternates ±1 (var 1), component 1 ±2 (var 4), the rest ±1
         let mut rec = Vec::new();
         for k in 0..4 {
             let s = if k % 2 == 0 { 1.0 } else { -1.0 };
             rec.extend([s, 2.0 * s, s, s, s, s, s, s, s]);
         }
-        let w = super::inverse_variance_weights(&rec);
+        let mut stats = crate::train::SubstateStats::default();
+        stats.push_rows(&rec[..18]);
+        stats.push_rows(&rec[18..]);
+        let w = stats.weights();
         // 1/var = [1, 0.25, 1 ×7], mean 8.25/9
         let m = 8.25 / 9.0;
         assert!((w[0] - 1.0 / m).abs() < 1e-5 && (w[1] - 0.25 / m).abs() < 1e-5, "{w:?}");

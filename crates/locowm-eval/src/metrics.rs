@@ -17,6 +17,8 @@ pub struct ErrorStats {
     pub peak: f32,
     /// Mean absolute value.
     pub mean_abs: f32,
+    /// Signed mean (the bias of the error).
+    pub mean: f32,
 }
 
 /// Statistics of `signal − target` (per sample), see [`ErrorStats`].
@@ -25,11 +27,12 @@ pub fn error_stats(signal: &[f32], target: &[f32], angular: bool) -> Option<Erro
     if signal.is_empty() {
         return None;
     }
-    let (mut sq, mut peak, mut abs) = (0.0f64, 0.0f32, 0.0f64);
+    let (mut sq, mut peak, mut abs, mut sum) = (0.0f64, 0.0f32, 0.0f64, 0.0f64);
     for (s, t) in signal.iter().zip(target) {
         let e = if angular { wrap_angle(s - t) } else { s - t };
         sq += (e as f64).powi(2);
         abs += e.abs() as f64;
+        sum += e as f64;
         peak = peak.max(e.abs());
     }
     let n = signal.len() as f64;
@@ -37,6 +40,7 @@ pub fn error_stats(signal: &[f32], target: &[f32], angular: bool) -> Option<Erro
         rms: (sq / n).sqrt() as f32,
         peak,
         mean_abs: (abs / n) as f32,
+        mean: (sum / n) as f32,
     })
 }
 
@@ -74,6 +78,7 @@ pub struct Running {
     n: u32,
     sum_sq: f64,
     sum_abs: f64,
+    sum: f64,
     peak: f32,
 }
 
@@ -83,6 +88,7 @@ impl Running {
         self.n += 1;
         self.sum_sq += (e as f64).powi(2);
         self.sum_abs += e.abs() as f64;
+        self.sum += e as f64;
         self.peak = self.peak.max(e.abs());
     }
 
@@ -97,6 +103,7 @@ impl Running {
             rms: (self.sum_sq / self.n as f64).sqrt() as f32,
             peak: self.peak,
             mean_abs: (self.sum_abs / self.n as f64) as f32,
+            mean: (self.sum / self.n as f64) as f32,
         })
     }
 }
@@ -117,7 +124,7 @@ mod tests {
     fn error_stats_by_hand() {
         // errors 3, −4 → rms √12.5, peak 4, mean |e| 3.5
         let s = error_stats(&[3.0, -4.0], &[0.0, 0.0], false).unwrap();
-        assert!((s.rms - 12.5f32.sqrt()).abs() < 1e-6 && s.peak == 4.0 && s.mean_abs == 3.5);
+        assert!((s.rms - 12.5f32.sqrt()).abs() < 1e-6 && s.peak == 4.0 && s.mean_abs == 3.5 && s.mean == -0.5);
         // a 350° "error" is a −10° error once wrapped
         let s = error_stats(&[350f32.to_radians()], &[0.0], true).unwrap();
         assert!((s.peak - 10f32.to_radians()).abs() < 1e-5);
@@ -165,5 +172,7 @@ mod tests {
         let a = r.stats().unwrap();
         let b = error_stats(&e, &[0.0; 5], false).unwrap();
         assert!((a.rms - b.rms).abs() < 1e-6 && a.peak == 2.0 && (a.mean_abs - 0.9).abs() < 1e-6);
+        // signed mean (0.5 − 2 + 1.25 + 0 − 0.75) / 5 = −0.2
+        assert!((a.mean + 0.2).abs() < 1e-6 && (b.mean + 0.2).abs() < 1e-6);
     }
 }

@@ -78,6 +78,9 @@ pub struct LevelingTrial {
     pub vz: [f32; 2],
     /// RMS of v_x − v_cmd in the base frame, m/s.
     pub e_track: f32,
+    /// Mean of v_x − v_cmd (negative: the robot drives slower than commanded), m/s.
+    #[serde(default = "nan")]
+    pub e_track_mean: f32,
     /// Largest slide of the payload on the platform (base-frame xy) since the first measured
     /// step, m (untipped trials only, else NaN).
     pub slide_m: f32,
@@ -257,6 +260,7 @@ fn run_drive(
                 az: s2(&a[2]),
                 vz: s2(&a[3]),
                 e_track: a[4].stats().map_or(f32::NAN, |s| s.rms),
+                e_track_mean: a[4].stats().map_or(f32::NAN, |s| s.mean),
                 slide_m: if tipped[i] || a[0].count() == 0 {
                     f32::NAN
                 } else {
@@ -268,6 +272,10 @@ fn run_drive(
             }
         })
         .collect())
+}
+
+fn nan() -> f32 {
+    f32::NAN
 }
 
 fn payload_xy_in_base(k: &locowm_sim::BaseKinematics, p: [f32; 3]) -> [f32; 2] {

@@ -474,8 +474,8 @@ pub fn flat_markdown(r: &Report<LevelingTrial>) -> String {
         r.options.trials, r.options.seed, r.options.ramp_s, r.options.speed
     )
     .unwrap();
-    s.push_str("| Method | e_track RMS (m/s) | Pitch RMS (°) | Pitch peak (°) | Roll RMS (°) | Roll peak (°) | \\|a_z\\| mean (m/s²) | Fell | Payload kept |\n");
-    s.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    s.push_str("| Method | e_track RMS (m/s) | v_x − v_cmd mean (m/s) | Pitch RMS (°) | Pitch peak (°) | Roll RMS (°) | Roll peak (°) | \\|a_z\\| mean (m/s²) | Fell | Payload kept |\n");
+    s.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for m in &r.methods {
         let st = |f: &dyn Fn(&LevelingTrial) -> f32| {
             stat(m.trials.iter().filter(|t| t.gated_steps > 0).map(f))
@@ -484,9 +484,10 @@ pub fn flat_markdown(r: &Report<LevelingTrial>) -> String {
         let n = m.trials.len();
         writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} / {n} | {} / {n} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} / {n} | {} / {n} |",
             m.label,
             st(&|t| t.e_track),
+            st(&|t| t.e_track_mean),
             st(&|t| t.pitch_deg[0]),
             st(&|t| t.pitch_deg[1]),
             st(&|t| t.roll_deg[0]),
@@ -503,16 +504,17 @@ pub fn flat_markdown(r: &Report<LevelingTrial>) -> String {
 /// Per-trial CSV of the flat-ground drive.
 pub fn flat_csv(r: &Report<LevelingTrial>) -> String {
     let mut s = String::from(
-        "method,trial,measured_steps,e_track,pitch_rms_deg,pitch_peak_deg,roll_rms_deg,roll_peak_deg,az_mean,az_peak,vz_mean,vz_peak,fell,payload_kept\n",
+        "method,trial,measured_steps,e_track,e_track_mean,pitch_rms_deg,pitch_peak_deg,roll_rms_deg,roll_peak_deg,az_mean,az_peak,vz_mean,vz_peak,fell,payload_kept\n",
     );
     for m in &r.methods {
         for (k, t) in m.trials.iter().enumerate() {
             writeln!(
                 s,
-                "{},{k},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{k},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 m.label,
                 t.gated_steps,
                 t.e_track,
+                t.e_track_mean,
                 t.pitch_deg[0],
                 t.pitch_deg[1],
                 t.roll_deg[0],

@@ -208,6 +208,7 @@ fn synthetic() -> (Report<LevelingTrial>, Report<SuccessTrial>) {
                     az: [v / 10.0, v / 5.0],
                     vz: [v / 100.0, v / 50.0],
                     e_track: 0.1 * scale,
+                    e_track_mean: -0.05 * scale,
                     slide_m: 0.0,
                     success: k % 3 != 0,
                     tipped_at_s: f32::NAN,
