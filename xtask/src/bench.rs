@@ -17,8 +17,12 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         "nn" => {
             let as_json = flags.switch("--json");
             let torch = flags.value("--torch")?;
+            let rounds: usize = flags.parsed("--rounds")?.unwrap_or(if torch.is_some() { 5 } else { 1 });
             flags.finish()?;
-            bench_nn(as_json, torch)
+            if rounds == 0 {
+                bail!("--rounds must be at least 1");
+            }
+            bench_nn(as_json, torch, rounds)
         }
         "ppo" => {
             let as_json = flags.switch("--json");
@@ -59,7 +63,75 @@ fn random(n: usize, rng: &mut Rng) -> Vec<f32> {
     (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
 }
 
-fn bench_nn(as_json: bool, torch: Option<String>) -> Result<()> {
+fn bench_nn(as_json: bool, torch: Option<String>, rounds: usize) -> Result<()> {
+    // Rounds alternate ours and the peer so that both see the same drift of this noisy
+    // machine; each figure is the median over rounds, and each ratio the median of the
+    // per-round ratios (ours over the peer measured right after it).
+    let mut ours: Vec<Vec<Value>> = Vec::new();
+    let mut peers: Vec<Value> = Vec::new();
+    for _ in 0..rounds {
+        ours.push(nn_cases()?);
+        if let Some(python) = &torch {
+            peers.push(torch_cases(python)?);
+        }
+    }
+    let mut cases = ours[0].clone();
+    for (k, c) in cases.iter_mut().enumerate() {
+        let v: Vec<f64> = ours.iter().map(|r| r[k]["samples_per_s"].as_f64().unwrap()).collect();
+        c["samples_per_s"] = json!(median(v.clone()));
+        c["rounds"] = json!(rounds);
+        if c.get("latency_us").is_some() {
+            c["latency_us"] = json!(1e6 / median(v.clone()));
+        }
+        let mut t = Vec::new();
+        let mut ratio = Vec::new();
+        for (r, peer) in peers.iter().enumerate() {
+            let hit = peer["cases"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .find(|p| p["name"] == c["name"] && p["threads"] == c["threads"]);
+            if let Some(x) = hit.and_then(|p| p["samples_per_s"].as_f64()) {
+                t.push(x);
+                ratio.push(v[r] / x);
+            }
+        }
+        if !t.is_empty() {
+            c["torch_samples_per_s"] = json!(median(t));
+            c["ratio_vs_torch"] = json!(median(ratio));
+        }
+    }
+    let mut out = json!({"bench": "nn", "cases": cases, "rounds": rounds});
+    if let Some(p) = peers.first() {
+        out["torch_version"] = p["torch"].clone();
+    }
+    if as_json {
+        println!("{out}");
+    } else {
+        println!(
+            "{:<22} {:>7} {:>14} {:>14} {:>7}",
+            "case", "threads", "samples/s", "torch", "ratio"
+        );
+        for c in out["cases"].as_array().unwrap() {
+            println!(
+                "{:<22} {:>7} {:>14.0} {:>14} {:>7}",
+                c["name"].as_str().unwrap(),
+                c["threads"],
+                c["samples_per_s"].as_f64().unwrap(),
+                c.get("torch_samples_per_s")
+                    .and_then(Value::as_f64)
+                    .map_or("-".into(), |v| format!("{v:.0}")),
+                c.get("ratio_vs_torch")
+                    .and_then(Value::as_f64)
+                    .map_or("-".into(), |v| format!("{v:.2}")),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// One pass over every case of our networks.
+fn nn_cases() -> Result<Vec<Value>> {
     let nets = [
         ("actor", vec![262, 512, 256, 128, 16]),
         ("critic", vec![488, 512, 256, 128, 1]),
@@ -92,6 +164,16 @@ fn bench_nn(as_json: bool, torch: Option<String>) -> Result<()> {
                     opt.step(m.params_mut(), &grads, 1e-3);
                 });
                 cases.push(json!({"name": format!("{name}_train_b6144"), "threads": threads, "samples_per_s": r}));
+                if threads > 1 {
+                    // the same step with faer's own parallel GEMM for every product
+                    let fp = Parallelism::FaerGemm(threads);
+                    let r = rate(6144, 9, || {
+                        m.forward(&xb, 6144, &mut ws, fp);
+                        m.backward(&xb, 6144, &mut ws, &g, &mut grads, None, fp);
+                        opt.step(m.params_mut(), &grads, 1e-3);
+                    });
+                    cases.push(json!({"name": format!("{name}_train_b6144_faergemm"), "threads": threads, "samples_per_s": r}));
+                }
                 if threads == 1 {
                     let x1 = random(sizes[0], &mut rng);
                     let mut ws1 = m.workspace(1);
@@ -105,54 +187,20 @@ fn bench_nn(as_json: bool, torch: Option<String>) -> Result<()> {
             }
         });
     }
-    let mut out = json!({"bench": "nn", "cases": cases});
-    if let Some(python) = torch {
-        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/torch_mlp.py");
-        let o = std::process::Command::new(&python)
-            .arg(script)
-            .output()
-            .with_context(|| format!("running {python}"))?;
-        if !o.status.success() {
-            bail!("torch peer failed: {}", String::from_utf8_lossy(&o.stderr));
-        }
-        let peer: Value = serde_json::from_slice(&o.stdout).context("torch peer output")?;
-        for c in out["cases"].as_array_mut().unwrap() {
-            let hit = peer["cases"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|p| p["name"] == c["name"] && p["threads"] == c["threads"]);
-            if let Some(p) = hit {
-                let t = p["samples_per_s"].as_f64().unwrap();
-                c["torch_samples_per_s"] = json!(t);
-                c["ratio_vs_torch"] = json!(c["samples_per_s"].as_f64().unwrap() / t);
-            }
-        }
-        out["torch_version"] = peer["torch"].clone();
+    Ok(cases)
+}
+
+/// One run of the PyTorch peer script.
+fn torch_cases(python: &str) -> Result<Value> {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/torch_mlp.py");
+    let o = std::process::Command::new(python)
+        .arg(script)
+        .output()
+        .with_context(|| format!("running {python}"))?;
+    if !o.status.success() {
+        bail!("torch peer failed: {}", String::from_utf8_lossy(&o.stderr));
     }
-    if as_json {
-        println!("{out}");
-    } else {
-        println!(
-            "{:<22} {:>7} {:>14} {:>14} {:>7}",
-            "case", "threads", "samples/s", "torch", "ratio"
-        );
-        for c in out["cases"].as_array().unwrap() {
-            println!(
-                "{:<22} {:>7} {:>14.0} {:>14} {:>7}",
-                c["name"].as_str().unwrap(),
-                c["threads"],
-                c["samples_per_s"].as_f64().unwrap(),
-                c.get("torch_samples_per_s")
-                    .and_then(Value::as_f64)
-                    .map_or("-".into(), |v| format!("{v:.0}")),
-                c.get("ratio_vs_torch")
-                    .and_then(Value::as_f64)
-                    .map_or("-".into(), |v| format!("{v:.2}")),
-            );
-        }
-    }
-    Ok(())
+    serde_json::from_slice(&o.stdout).context("torch peer output")
 }
 
 fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {

@@ -133,7 +133,11 @@ pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
         bail!("{origin}: wm.minibatches exceeds the rollout size");
     }
     let sel = &p.select;
-    if let Some(v) = sel.speeds.iter().find(|v| !(v.is_finite() && v.abs() <= 3.0 && **v != 0.0)) {
+    if let Some(v) = sel
+        .speeds
+        .iter()
+        .find(|v| !(v.is_finite() && v.abs() <= 3.0 && **v != 0.0))
+    {
         bail!("{origin}: select.speeds: {v} is not a speed in [−3, 3] m/s other than 0");
     }
     if !sel.speeds.is_empty() && !(1..=256).contains(&sel.trials) {
@@ -235,7 +239,11 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     )?;
 
     let model = RobotModel::load(&default_urdf())?;
-    let env = SimEnv::new(Go2wVecEnv::new(profile.env.clone(), model.clone(), profile.run.num_envs));
+    let env = SimEnv::new(Go2wVecEnv::new(
+        profile.env.clone(),
+        model.clone(),
+        profile.run.num_envs,
+    ));
     let critic_dim = env.inner.critic_dim();
     let mut rng = Rng::seed_from_u64(profile.run.seed ^ 0xAC);
     let mut actor = vec![262];
@@ -271,7 +279,8 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let stats_path = out.join("wm_balance.json");
     let mut stats = if resume && stats_path.exists() {
         let text = std::fs::read_to_string(&stats_path)?;
-        serde_json::from_str(&text).with_context(|| format!("{}: not a substate-statistics file", stats_path.display()))?
+        serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a substate-statistics file", stats_path.display()))?
     } else {
         SubstateStats::default()
     };
@@ -488,7 +497,13 @@ impl Replay {
         self.filled * self.per
     }
 
-    fn push(&mut self, obs: &[f32], actions: &[f32], wm: &locowm_wm::RolloutTargets, recon: &locowm_wm::RolloutTargets) {
+    fn push(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        wm: &locowm_wm::RolloutTargets,
+        recon: &locowm_wm::RolloutTargets,
+    ) {
         let (k, p) = (self.next, self.per);
         self.obs[k * p * 262..(k + 1) * p * 262].copy_from_slice(&obs[..p * 262]);
         self.actions[k * p * 16..(k + 1) * p * 16].copy_from_slice(&actions[..p * 16]);
@@ -598,7 +613,10 @@ fn export_best(
                       "speeds": profile.select.speeds, "trials": profile.select.trials, "seed": profile.select.seed,
                       "e_track_mean": v.score, "e_track_per_speed": v.per_speed},
     });
-    atomic_write(&dir.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
+    atomic_write(
+        &dir.join("manifest.json"),
+        serde_json::to_string_pretty(&manifest)?.as_bytes(),
+    )?;
     Ok(())
 }
 
@@ -717,6 +735,16 @@ mod tests {
             "mean return did not rise: first five {first}, last five {last}, all {returns:?}"
         );
         assert!(dir.join("log.mcap").exists() && dir.join("manifest.json").exists());
+        // one validation row per checkpoint (20, 40, then 60 after the resume), and a best/
+        // export that loads as a Stage-1 checkpoint and names its selection
+        let val = std::fs::read_to_string(dir.join("validation.csv")).unwrap();
+        let its: Vec<&str> = val.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+        assert_eq!(its, ["20", "40", "60"], "{val}");
+        let best = load_stage1(&dir.join("best")).unwrap();
+        assert_eq!(best.world_model.model.horizon(), 5);
+        let score = best_score(&dir.join("best")).unwrap().unwrap();
+        assert!(score.is_finite() && score >= 0.0);
+        assert!(dir.join("wm_balance.json").exists());
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -746,5 +774,86 @@ mod tests {
         std::fs::write(&csv, "iteration,mean_return\n1,abc\n").unwrap();
         let e = write_log_mcap(&csv, &mcap_path).unwrap_err().to_string();
         assert!(e.contains("mean_return"), "{e}");
+    }
+
+    #[test]
+    fn substate_stats_weights_by_hand_and_in_chunks() {
+        // component 0 alternates ±1 (var 1), component 1 ±2 (var 4), the rest 3 ± 1 (var 1)
+        let mut rows = Vec::new();
+        for k in 0..6 {
+            let s = if k % 2 == 0 { 1.0 } else { -1.0 };
+            rows.extend([
+                s,
+                2.0 * s,
+                3.0 + s,
+                3.0 + s,
+                3.0 + s,
+                3.0 + s,
+                3.0 + s,
+                3.0 + s,
+                3.0 + s,
+            ]);
+        }
+        let mut all = SubstateStats::default();
+        all.push_rows(&rows);
+        let mut parts = SubstateStats::default();
+        parts.push_rows(&rows[..9]);
+        parts.push_rows(&rows[9..]);
+        let (a, b) = (all.weights(), parts.weights());
+        let m = 8.25 / 9.0; // mean of 1/var = [1, 0.25, 1 × 7]
+        assert!((a[0] - 1.0 / m).abs() < 1e-5 && (a[1] - 0.25 / m).abs() < 1e-5, "{a:?}");
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6));
+        // it survives the JSON round trip the run directory uses
+        let back: SubstateStats = serde_json::from_str(&serde_json::to_string(&all).unwrap()).unwrap();
+        assert_eq!(back, all);
+    }
+
+    #[test]
+    fn replay_keeps_the_last_rollouts() {
+        let per = 3;
+        let mut r = Replay::new(2, per, 1);
+        let rollout = |v: f32| {
+            let t = locowm_wm::RolloutTargets {
+                horizon: 1,
+                targets: vec![v; per * 9],
+                mask: vec![true; per],
+            };
+            (vec![v; per * 262], vec![v; per * 16], t)
+        };
+        let (o, a, t) = rollout(1.0);
+        r.push(&o, &a, &t, &t);
+        assert_eq!(r.len(), per);
+        let (o, a, t) = rollout(2.0);
+        r.push(&o, &a, &t, &t);
+        let (o, a, t) = rollout(3.0);
+        r.push(&o, &a, &t, &t); // overwrites the oldest (1.0)
+        assert_eq!(r.len(), 2 * per);
+        let mut seen: Vec<f32> = r.obs[..r.len() * 262].iter().step_by(262).copied().collect();
+        seen.dedup();
+        assert_eq!(seen, vec![3.0, 2.0]);
+        assert!(r.wm.targets.iter().all(|&v| v == 2.0 || v == 3.0) && r.recon.mask.iter().all(|&m| m));
+    }
+
+    #[test]
+    fn bad_wm_and_select_sections_name_the_field() {
+        let dir = std::env::temp_dir().join(format!("locowm-profile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let base = "[run]\nnum_envs = 4\niterations = 1\nsave_every = 1\nseed = 0\n";
+        let check = |extra: &str, want: &str| {
+            let p = dir.join("p.toml");
+            std::fs::write(&p, format!("{base}{extra}")).unwrap();
+            let e = format!("{:#}", load_profile(&p).unwrap_err());
+            assert!(e.contains(want) && e.contains("p.toml"), "{extra:?}: {e}");
+        };
+        check("[wm]\nreplay = 0\n", "wm.replay");
+        check("[wm]\nepochs = 0\n", "wm.epochs");
+        check("[wm]\nbalanced = true\n", "balanced");
+        check("[select]\nspeeds = [1.0, 0.0]\n", "select.speeds");
+        check("[select]\nspeeds = [1.0]\ntrials = 0\n", "select.trials");
+        let p = dir.join("ok.toml");
+        std::fs::write(&p, format!("{base}[wm]\nbalance = true\nreplay = 4\n")).unwrap();
+        let prof = load_profile(&p).unwrap();
+        assert!(prof.wm.balance && prof.wm.replay == 4 && prof.wm.epochs == 5 && prof.select.speeds.is_empty());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

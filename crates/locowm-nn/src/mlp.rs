@@ -8,6 +8,15 @@ use crate::activation::{bias_act_rows, elu, elu_backward_from_output};
 use crate::error::NnError;
 use crate::par::{Parallelism, for_output_blocks, for_row_blocks_zip};
 
+/// faer's parallelism for a whole product under [`Parallelism::FaerGemm`], else `None`
+/// (the product is split into per-thread blocks instead).
+fn faer_gemm(par: Parallelism) -> Option<faer::Par> {
+    match par {
+        Parallelism::FaerGemm(_) if par.threads() > 1 => Some(faer::Par::rayon(par.threads())),
+        _ => None,
+    }
+}
+
 /// The architecture of an [`Mlp`]: layer widths from input to output, ELU between layers.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct MlpConfig {
@@ -207,6 +216,18 @@ impl Mlp {
             let input: &[f32] = if l == 0 { x } else { &before[l - 1][..batch * fan_in] };
             let out = &mut after[0][..batch * fan_out];
             let act = l < last;
+            if let Some(fp) = faer_gemm(par) {
+                matmul(
+                    MatMut::from_row_major_slice_mut(out, batch, fan_out),
+                    Accum::Replace,
+                    MatRef::from_row_major_slice(input, batch, fan_in),
+                    MatRef::from_row_major_slice(w, fan_out, fan_in).transpose(),
+                    1.0f32,
+                    fp,
+                );
+                for_row_blocks_zip(out, fan_out, &ws.ones[..batch], 1, par, |o, _| bias_act_rows(o, b, act));
+                continue;
+            }
             // Rows are independent: each thread runs its block of rows single-threaded,
             // fusing the product with bias and ELU. No reduction crosses blocks.
             for_row_blocks_zip(out, fan_out, input, fan_in, par, |o, i| {
@@ -266,28 +287,49 @@ impl Mlp {
             let input: &[f32] = if l == 0 { x } else { &acts[l - 1][..batch * fan_in] };
             let (gw, gb) = grads[wo..bo + fan_out].split_at_mut(bo - wo);
             let ones = &ones[..batch];
-            // dW = dzᵀ · input and db = 1ᵀ · dz, split over blocks of output units so no
-            // sum is shared between threads.
-            for_output_blocks(gw, gb, fan_in, batch * fan_out, par, |o0, gw, gb| {
-                let n = gb.len();
-                let dz_blk = MatRef::from_row_major_slice(dz, batch, fan_out).subcols(o0, n);
+            let fp = faer_gemm(par);
+            if let Some(fp) = fp {
+                let dzm = MatRef::from_row_major_slice(dz, batch, fan_out);
                 matmul(
-                    MatMut::from_row_major_slice_mut(gw, n, fan_in),
+                    MatMut::from_row_major_slice_mut(gw, fan_out, fan_in),
                     Accum::Replace,
-                    dz_blk.transpose(),
+                    dzm.transpose(),
                     MatRef::from_row_major_slice(input, batch, fan_in),
                     1.0f32,
-                    faer::Par::Seq,
+                    fp,
                 );
                 matmul(
-                    MatMut::from_row_major_slice_mut(gb, 1, n),
+                    MatMut::from_row_major_slice_mut(gb, 1, fan_out),
                     Accum::Replace,
                     MatRef::from_row_major_slice(ones, 1, batch),
-                    dz_blk,
+                    dzm,
                     1.0f32,
                     faer::Par::Seq,
                 );
-            });
+            } else {
+                // dW = dzᵀ · input and db = 1ᵀ · dz, split over blocks of output units so no
+                // sum is shared between threads.
+                for_output_blocks(gw, gb, fan_in, batch * fan_out, par, |o0, gw, gb| {
+                    let n = gb.len();
+                    let dz_blk = MatRef::from_row_major_slice(dz, batch, fan_out).subcols(o0, n);
+                    matmul(
+                        MatMut::from_row_major_slice_mut(gw, n, fan_in),
+                        Accum::Replace,
+                        dz_blk.transpose(),
+                        MatRef::from_row_major_slice(input, batch, fan_in),
+                        1.0f32,
+                        faer::Par::Seq,
+                    );
+                    matmul(
+                        MatMut::from_row_major_slice_mut(gb, 1, n),
+                        Accum::Replace,
+                        MatRef::from_row_major_slice(ones, 1, batch),
+                        dz_blk,
+                        1.0f32,
+                        faer::Par::Seq,
+                    );
+                });
+            }
             // ∂L/∂input = dz · W, split over blocks of rows; then ELU' of the layer below.
             if l == 0 && dx.is_none() {
                 break;
@@ -298,17 +340,28 @@ impl Mlp {
             } else {
                 &mut next[..batch * fan_in]
             };
-            for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| {
-                let rows = d.len() / fan_in;
+            if let Some(fp) = fp {
                 matmul(
-                    MatMut::from_row_major_slice_mut(d, rows, fan_in),
+                    MatMut::from_row_major_slice_mut(dst, batch, fan_in),
                     Accum::Replace,
-                    MatRef::from_row_major_slice(z, rows, fan_out),
+                    MatRef::from_row_major_slice(dz, batch, fan_out),
                     MatRef::from_row_major_slice(w, fan_out, fan_in),
                     1.0f32,
-                    faer::Par::Seq,
+                    fp,
                 );
-            });
+            } else {
+                for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| {
+                    let rows = d.len() / fan_in;
+                    matmul(
+                        MatMut::from_row_major_slice_mut(d, rows, fan_in),
+                        Accum::Replace,
+                        MatRef::from_row_major_slice(z, rows, fan_out),
+                        MatRef::from_row_major_slice(w, fan_out, fan_in),
+                        1.0f32,
+                        faer::Par::Seq,
+                    );
+                });
+            }
             if l > 0 {
                 let below = &acts[l - 1][..batch * fan_in];
                 for_row_blocks_zip(dst, fan_in, below, fan_in, par, elu_backward_from_output);

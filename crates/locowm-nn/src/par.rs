@@ -8,8 +8,13 @@ use rayon::prelude::*;
 pub enum Parallelism {
     /// One thread. Use this for batch-1 and per-environment work.
     Seq,
-    /// Rayon's current pool, split into at most this many tasks (`0` = the pool's size).
+    /// Rayon's current pool, split into at most this many tasks (`0` = the pool's size):
+    /// each task runs its block of rows (or of output units) as one single-threaded product.
     Rayon(usize),
+    /// Like [`Parallelism::Rayon`] for the elementwise work, but every matrix product goes
+    /// whole to faer's own parallel GEMM with this many threads (`0` = the pool's size).
+    /// Kept for comparison (`cargo xtask bench nn`); measured no faster on 2 cores.
+    FaerGemm(usize),
 }
 
 impl Parallelism {
@@ -25,8 +30,8 @@ impl Parallelism {
     pub(crate) fn threads(self) -> usize {
         match self {
             Self::Seq => 1,
-            Self::Rayon(0) => rayon::current_num_threads(),
-            Self::Rayon(n) => n,
+            Self::Rayon(0) | Self::FaerGemm(0) => rayon::current_num_threads(),
+            Self::Rayon(n) | Self::FaerGemm(n) => n,
         }
     }
 }

@@ -90,10 +90,16 @@ fn parallel_forward_and_backward_equal_sequential() {
         (y, g)
     };
     let (ys, gs) = run(Parallelism::Seq);
-    let (yp, gp) = pool.install(|| run(Parallelism::Rayon(2)));
     let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(u, v)| (u - v).abs() <= 1e-4 * (1.0 + u.abs()));
-    assert!(close(&ys, &yp));
-    assert!(close(&gs, &gp));
+    for par in [Parallelism::Rayon(2), Parallelism::FaerGemm(2)] {
+        let (yp, gp) = pool.install(|| run(par));
+        assert!(close(&ys, &yp), "{par:?} forward");
+        assert!(close(&gs, &gp), "{par:?} backward");
+    }
+    // the block split is exactly the sequential product, run after run
+    let (ya, ga) = pool.install(|| run(Parallelism::Rayon(2)));
+    let (yb, gb) = pool.install(|| run(Parallelism::Rayon(2)));
+    assert!(ya == yb && ga == gb, "deterministic for a given thread count");
 }
 
 #[test]
