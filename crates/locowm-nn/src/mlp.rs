@@ -287,84 +287,33 @@ impl Mlp {
             let input: &[f32] = if l == 0 { x } else { &acts[l - 1][..batch * fan_in] };
             let (gw, gb) = grads[wo..bo + fan_out].split_at_mut(bo - wo);
             let ones = &ones[..batch];
-            let fp = faer_gemm(par);
-            if let Some(fp) = fp {
-                let dzm = MatRef::from_row_major_slice(dz, batch, fan_out);
-                matmul(
-                    MatMut::from_row_major_slice_mut(gw, fan_out, fan_in),
-                    Accum::Replace,
-                    dzm.transpose(),
-                    MatRef::from_row_major_slice(input, batch, fan_in),
-                    1.0f32,
-                    fp,
-                );
-                matmul(
-                    MatMut::from_row_major_slice_mut(gb, 1, fan_out),
-                    Accum::Replace,
-                    MatRef::from_row_major_slice(ones, 1, batch),
-                    dzm,
-                    1.0f32,
-                    faer::Par::Seq,
-                );
-            } else {
-                // dW = dzᵀ · input and db = 1ᵀ · dz, split over blocks of output units so no
-                // sum is shared between threads.
-                for_output_blocks(gw, gb, fan_in, batch * fan_out, par, |o0, gw, gb| {
-                    let n = gb.len();
-                    let dz_blk = MatRef::from_row_major_slice(dz, batch, fan_out).subcols(o0, n);
-                    matmul(
-                        MatMut::from_row_major_slice_mut(gw, n, fan_in),
-                        Accum::Replace,
-                        dz_blk.transpose(),
-                        MatRef::from_row_major_slice(input, batch, fan_in),
-                        1.0f32,
-                        faer::Par::Seq,
-                    );
-                    matmul(
-                        MatMut::from_row_major_slice_mut(gb, 1, n),
-                        Accum::Replace,
-                        MatRef::from_row_major_slice(ones, 1, batch),
-                        dz_blk,
-                        1.0f32,
-                        faer::Par::Seq,
-                    );
-                });
-            }
-            // ∂L/∂input = dz · W, split over blocks of rows; then ELU' of the layer below.
-            if l == 0 && dx.is_none() {
-                break;
-            }
             let w = &self.params[wo..bo];
-            let dst: &mut [f32] = if l == 0 {
-                dx.as_deref_mut().unwrap()
+            let shape = (batch, fan_in, fan_out);
+            let dst: Option<&mut [f32]> = if l > 0 {
+                Some(&mut next[..batch * fan_in])
             } else {
-                &mut next[..batch * fan_in]
+                dx.as_deref_mut()
             };
-            if let Some(fp) = fp {
-                matmul(
-                    MatMut::from_row_major_slice_mut(dst, batch, fan_in),
-                    Accum::Replace,
-                    MatRef::from_row_major_slice(dz, batch, fan_out),
-                    MatRef::from_row_major_slice(w, fan_out, fan_in),
-                    1.0f32,
-                    fp,
-                );
-            } else {
-                for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| {
-                    let rows = d.len() / fan_in;
-                    matmul(
-                        MatMut::from_row_major_slice_mut(d, rows, fan_in),
-                        Accum::Replace,
-                        MatRef::from_row_major_slice(z, rows, fan_out),
-                        MatRef::from_row_major_slice(w, fan_out, fan_in),
-                        1.0f32,
-                        faer::Par::Seq,
+            let below = (l > 0).then(|| &acts[l - 1][..batch * fan_in]);
+            let threads = par.threads();
+            match dst {
+                // dW and ∂L/∂input cost the same and are independent: on several threads,
+                // each half of the pool takes one, so each product stays whole.
+                Some(dst) if threads >= 2 && matches!(par, Parallelism::Rayon(_)) => {
+                    let (pa, pb) = (Parallelism::Rayon(threads / 2), Parallelism::Rayon(threads - threads / 2));
+                    rayon::join(
+                        || weight_grads(gw, gb, dz, input, ones, shape, pa),
+                        || input_grads(dst, dz, w, below, shape, pb),
                     );
-                });
+                }
+                Some(dst) => {
+                    weight_grads(gw, gb, dz, input, ones, shape, par);
+                    input_grads(dst, dz, w, below, shape, par);
+                }
+                None => weight_grads(gw, gb, dz, input, ones, shape, par),
             }
-            if l > 0 {
-                let below = &acts[l - 1][..batch * fan_in];
-                for_row_blocks_zip(dst, fan_in, below, fan_in, par, elu_backward_from_output);
+            if l == 0 {
+                break;
             }
             std::mem::swap(&mut cur, &mut next);
         }
@@ -393,6 +342,97 @@ impl Mlp {
             }
         }
         &ws.acts[last][..self.output_dim()]
+    }
+}
+
+/// `dW = dzᵀ · input` and `db = 1ᵀ · dz` for one layer, `shape = (batch, fan_in, fan_out)`;
+/// split over blocks of output units (no sum shared between threads) or, under
+/// [`Parallelism::FaerGemm`], one product on faer's parallel GEMM.
+fn weight_grads(
+    gw: &mut [f32],
+    gb: &mut [f32],
+    dz: &[f32],
+    input: &[f32],
+    ones: &[f32],
+    (batch, fan_in, fan_out): (usize, usize, usize),
+    par: Parallelism,
+) {
+    if let Some(fp) = faer_gemm(par) {
+        let dzm = MatRef::from_row_major_slice(dz, batch, fan_out);
+        matmul(
+            MatMut::from_row_major_slice_mut(gw, fan_out, fan_in),
+            Accum::Replace,
+            dzm.transpose(),
+            MatRef::from_row_major_slice(input, batch, fan_in),
+            1.0f32,
+            fp,
+        );
+        matmul(
+            MatMut::from_row_major_slice_mut(gb, 1, fan_out),
+            Accum::Replace,
+            MatRef::from_row_major_slice(ones, 1, batch),
+            dzm,
+            1.0f32,
+            faer::Par::Seq,
+        );
+        return;
+    }
+    for_output_blocks(gw, gb, fan_in, batch * fan_out, par, |o0, gw, gb| {
+        let n = gb.len();
+        let dz_blk = MatRef::from_row_major_slice(dz, batch, fan_out).subcols(o0, n);
+        matmul(
+            MatMut::from_row_major_slice_mut(gw, n, fan_in),
+            Accum::Replace,
+            dz_blk.transpose(),
+            MatRef::from_row_major_slice(input, batch, fan_in),
+            1.0f32,
+            faer::Par::Seq,
+        );
+        matmul(
+            MatMut::from_row_major_slice_mut(gb, 1, n),
+            Accum::Replace,
+            MatRef::from_row_major_slice(ones, 1, batch),
+            dz_blk,
+            1.0f32,
+            faer::Par::Seq,
+        );
+    });
+}
+
+/// `∂L/∂input = dz · W` for one layer, then, when `below` (the layer's input activations)
+/// is given, ELU' of the layer below; split over blocks of rows.
+fn input_grads(
+    dst: &mut [f32],
+    dz: &[f32],
+    w: &[f32],
+    below: Option<&[f32]>,
+    (batch, fan_in, fan_out): (usize, usize, usize),
+    par: Parallelism,
+) {
+    if let Some(fp) = faer_gemm(par) {
+        matmul(
+            MatMut::from_row_major_slice_mut(dst, batch, fan_in),
+            Accum::Replace,
+            MatRef::from_row_major_slice(dz, batch, fan_out),
+            MatRef::from_row_major_slice(w, fan_out, fan_in),
+            1.0f32,
+            fp,
+        );
+    } else {
+        for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| {
+            let rows = d.len() / fan_in;
+            matmul(
+                MatMut::from_row_major_slice_mut(d, rows, fan_in),
+                Accum::Replace,
+                MatRef::from_row_major_slice(z, rows, fan_out),
+                MatRef::from_row_major_slice(w, fan_out, fan_in),
+                1.0f32,
+                faer::Par::Seq,
+            );
+        });
+    }
+    if let Some(below) = below {
+        for_row_blocks_zip(dst, fan_in, below, fan_in, par, elu_backward_from_output);
     }
 }
 
