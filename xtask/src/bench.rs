@@ -166,10 +166,10 @@ fn nn_cases() -> Result<Vec<Value>> {
                 cases.push(json!({"name": format!("{name}_train_b6144"), "threads": threads, "samples_per_s": r}));
                 if threads > 1 {
                     // the same step with faer's own parallel GEMM for every product
-                    let fp = Parallelism::FaerGemm(threads);
+                    let p = Parallelism::FaerGemm(threads);
                     let r = rate(6144, 9, || {
-                        m.forward(&xb, 6144, &mut ws, fp);
-                        m.backward(&xb, 6144, &mut ws, &g, &mut grads, None, fp);
+                        m.forward(&xb, 6144, &mut ws, p);
+                        m.backward(&xb, 6144, &mut ws, &g, &mut grads, None, p);
                         opt.step(m.params_mut(), &grads, 1e-3);
                     });
                     cases.push(json!({"name": format!("{name}_train_b6144_faergemm"), "threads": threads, "samples_per_s": r}));

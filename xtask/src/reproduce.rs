@@ -47,7 +47,10 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             targs.push("--resume".into());
         }
         crate::train::run(&targs)?;
-        dirs.push(("Base Policy".into(), run_dir));
+        // with `[select]` in the profile the run keeps its selected policy in best/
+        let best = run_dir.join("best");
+        let chosen = if best.join("actor.safetensors").exists() { best } else { run_dir };
+        dirs.push(("Base Policy".into(), chosen));
     }
     let root = checkpoints_root();
     let mut missing = Vec::new();

@@ -182,6 +182,26 @@ pub(crate) fn load_stage1(dir: &Path) -> Result<Stage1> {
     })
 }
 
+/// The files of a Stage-1 checkpoint directory that a manifest lists (the resume state aside).
+pub(crate) const STAGE1_FILES: [&str; 5] = [
+    "actor.safetensors",
+    "world_model.safetensors",
+    "world_model.adam.safetensors",
+    "recon_model.safetensors",
+    "recon_model.adam.safetensors",
+];
+
+/// `{file: sha256}` of `files` inside `dir`, for a manifest.
+pub(crate) fn sha256_files(dir: &Path, files: &[&str]) -> Result<serde_json::Map<String, serde_json::Value>> {
+    let mut m = serde_json::Map::new();
+    for f in files {
+        let path = dir.join(f);
+        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        m.insert(f.to_string(), sha256_hex(&bytes).into());
+    }
+    Ok(m)
+}
+
 pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
@@ -365,19 +385,9 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             if wcfg.balance {
                 atomic_write(&stats_path, serde_json::to_string(&stats)?.as_bytes())?;
             }
-            let mut files = serde_json::Map::new();
-            for f in [
-                "checkpoint.safetensors",
-                "checkpoint.env",
-                "checkpoint.episodes.json",
-                "actor.safetensors",
-                "world_model.safetensors",
-                "world_model.adam.safetensors",
-                "recon_model.safetensors",
-                "recon_model.adam.safetensors",
-            ] {
-                files.insert(f.into(), sha256_hex(&std::fs::read(out.join(f))?).into());
-            }
+            let mut names = vec!["checkpoint.safetensors", "checkpoint.env", "checkpoint.episodes.json"];
+            names.extend(STAGE1_FILES);
+            let files = sha256_files(&out, &names)?;
             let manifest = serde_json::json!({
                 "iteration": runner.iteration, "env_steps": runner.env_steps, "sha256": files,
                 "actor": actor, "critic": critic, "git_revision": git_revision(),
@@ -578,7 +588,8 @@ fn best_score(dir: &Path) -> Result<Option<f32>> {
 }
 
 /// Writes the current actor and both substate models as a Stage-1 checkpoint directory
-/// `out/best/` (config, sha256 manifest with the selection figures); each file atomically.
+/// `out/best/` (config, sha256 manifest with the selection figures). The set is written to
+/// `best.new/` first and swapped in by renames, so a crash never leaves a mixed `best/`.
 #[allow(clippy::too_many_arguments)]
 fn export_best(
     out: &Path,
@@ -590,22 +601,18 @@ fn export_best(
     critic: &[usize],
     v: &Validation,
 ) -> Result<()> {
-    let dir = out.join("best");
+    let (dir, old, fin) = (out.join("best.new"), out.join("best.old"), out.join("best"));
+    for d in [&dir, &old] {
+        if d.exists() {
+            std::fs::remove_dir_all(d)?;
+        }
+    }
     std::fs::create_dir_all(&dir)?;
     atomic_write(&dir.join("config.toml"), toml::to_string(profile)?.as_bytes())?;
     runner.ac.actor.save(&dir.join("actor.safetensors"))?;
     wm.save(&dir.join("world_model.safetensors"))?;
     recon.save(&dir.join("recon_model.safetensors"))?;
-    let mut files = serde_json::Map::new();
-    for f in [
-        "actor.safetensors",
-        "world_model.safetensors",
-        "world_model.adam.safetensors",
-        "recon_model.safetensors",
-        "recon_model.adam.safetensors",
-    ] {
-        files.insert(f.into(), sha256_hex(&std::fs::read(dir.join(f))?).into());
-    }
+    let files = sha256_files(&dir, &STAGE1_FILES)?;
     let manifest = serde_json::json!({
         "iteration": runner.iteration, "env_steps": runner.env_steps, "sha256": files,
         "actor": actor, "critic": critic, "git_revision": git_revision(),
@@ -617,6 +624,13 @@ fn export_best(
         &dir.join("manifest.json"),
         serde_json::to_string_pretty(&manifest)?.as_bytes(),
     )?;
+    if fin.exists() {
+        std::fs::rename(&fin, &old)?;
+    }
+    std::fs::rename(&dir, &fin)?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old)?;
+    }
     Ok(())
 }
 

@@ -107,16 +107,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     }
     wm.save(&out.join("world_model.safetensors"))?;
     recon.save(&out.join("recon_model.safetensors"))?;
-    let mut files = serde_json::Map::new();
-    for f in [
-        "actor.safetensors",
-        "world_model.safetensors",
-        "world_model.adam.safetensors",
-        "recon_model.safetensors",
-        "recon_model.adam.safetensors",
-    ] {
-        files.insert(f.into(), crate::train::sha256_hex(&std::fs::read(out.join(f))?).into());
-    }
+    let files = crate::train::sha256_files(&out, &crate::train::STAGE1_FILES)?;
     let manifest = serde_json::json!({
         "method": "Base Policy",
         "stage1_run": dir.display().to_string(),
