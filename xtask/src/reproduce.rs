@@ -49,7 +49,11 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         crate::train::run(&targs)?;
         // with `[select]` in the profile the run keeps its selected policy in best/
         let best = run_dir.join("best");
-        let chosen = if best.join("actor.safetensors").exists() { best } else { run_dir };
+        let chosen = if best.join("actor.safetensors").exists() {
+            best
+        } else {
+            run_dir
+        };
         dirs.push(("Base Policy".into(), chosen));
     }
     let root = checkpoints_root();

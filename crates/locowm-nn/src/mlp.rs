@@ -300,7 +300,10 @@ impl Mlp {
                 // dW and ∂L/∂input cost the same and are independent: on several threads,
                 // each half of the pool takes one, so each product stays whole.
                 Some(dst) if threads >= 2 && matches!(par, Parallelism::Rayon(_)) => {
-                    let (pa, pb) = (Parallelism::Rayon(threads / 2), Parallelism::Rayon(threads - threads / 2));
+                    let (pa, pb) = (
+                        Parallelism::Rayon(threads / 2),
+                        Parallelism::Rayon(threads - threads / 2),
+                    );
                     rayon::join(
                         || weight_grads(gw, gb, dz, input, ones, shape, pa),
                         || input_grads(dst, dz, w, below, shape, pb),
