@@ -360,27 +360,8 @@ fn weight_grads(
     (batch, fan_in, fan_out): (usize, usize, usize),
     par: Parallelism,
 ) {
-    if let Some(fp) = faer_gemm(par) {
-        let dzm = MatRef::from_row_major_slice(dz, batch, fan_out);
-        matmul(
-            MatMut::from_row_major_slice_mut(gw, fan_out, fan_in),
-            Accum::Replace,
-            dzm.transpose(),
-            MatRef::from_row_major_slice(input, batch, fan_in),
-            1.0f32,
-            fp,
-        );
-        matmul(
-            MatMut::from_row_major_slice_mut(gb, 1, fan_out),
-            Accum::Replace,
-            MatRef::from_row_major_slice(ones, 1, batch),
-            dzm,
-            1.0f32,
-            faer::Par::Seq,
-        );
-        return;
-    }
-    for_output_blocks(gw, gb, fan_in, batch * fan_out, par, |o0, gw, gb| {
+    // output units o0..o0+n: gw block = dz[:, o0..]ᵀ · input, gb block = 1ᵀ · dz[:, o0..]
+    let block = |o0: usize, gw: &mut [f32], gb: &mut [f32], fp: faer::Par| {
         let n = gb.len();
         let dz_blk = MatRef::from_row_major_slice(dz, batch, fan_out).subcols(o0, n);
         matmul(
@@ -389,7 +370,7 @@ fn weight_grads(
             dz_blk.transpose(),
             MatRef::from_row_major_slice(input, batch, fan_in),
             1.0f32,
-            faer::Par::Seq,
+            fp,
         );
         matmul(
             MatMut::from_row_major_slice_mut(gb, 1, n),
@@ -399,7 +380,13 @@ fn weight_grads(
             1.0f32,
             faer::Par::Seq,
         );
-    });
+    };
+    match faer_gemm(par) {
+        Some(fp) => block(0, gw, gb, fp),
+        None => for_output_blocks(gw, gb, fan_in, batch * fan_out, par, |o0, gw, gb| {
+            block(o0, gw, gb, faer::Par::Seq)
+        }),
+    }
 }
 
 /// `∂L/∂input = dz · W` for one layer, then, when `below` (the layer's input activations)
@@ -409,30 +396,24 @@ fn input_grads(
     dz: &[f32],
     w: &[f32],
     below: Option<&[f32]>,
-    (batch, fan_in, fan_out): (usize, usize, usize),
+    (_batch, fan_in, fan_out): (usize, usize, usize),
     par: Parallelism,
 ) {
-    if let Some(fp) = faer_gemm(par) {
+    // rows of dst from the same rows of dz: dst = dz · W
+    let rows = |d: &mut [f32], z: &[f32], fp: faer::Par| {
+        let r = d.len() / fan_in;
         matmul(
-            MatMut::from_row_major_slice_mut(dst, batch, fan_in),
+            MatMut::from_row_major_slice_mut(d, r, fan_in),
             Accum::Replace,
-            MatRef::from_row_major_slice(dz, batch, fan_out),
+            MatRef::from_row_major_slice(z, r, fan_out),
             MatRef::from_row_major_slice(w, fan_out, fan_in),
             1.0f32,
             fp,
         );
-    } else {
-        for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| {
-            let rows = d.len() / fan_in;
-            matmul(
-                MatMut::from_row_major_slice_mut(d, rows, fan_in),
-                Accum::Replace,
-                MatRef::from_row_major_slice(z, rows, fan_out),
-                MatRef::from_row_major_slice(w, fan_out, fan_in),
-                1.0f32,
-                faer::Par::Seq,
-            );
-        });
+    };
+    match faer_gemm(par) {
+        Some(fp) => rows(dst, dz, fp),
+        None => for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| rows(d, z, faer::Par::Seq)),
     }
     if let Some(below) = below {
         for_row_blocks_zip(dst, fan_in, below, fan_in, par, elu_backward_from_output);
