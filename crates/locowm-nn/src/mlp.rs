@@ -216,21 +216,8 @@ impl Mlp {
             let input: &[f32] = if l == 0 { x } else { &before[l - 1][..batch * fan_in] };
             let out = &mut after[0][..batch * fan_out];
             let act = l < last;
-            if let Some(fp) = faer_gemm(par) {
-                matmul(
-                    MatMut::from_row_major_slice_mut(out, batch, fan_out),
-                    Accum::Replace,
-                    MatRef::from_row_major_slice(input, batch, fan_in),
-                    MatRef::from_row_major_slice(w, fan_out, fan_in).transpose(),
-                    1.0f32,
-                    fp,
-                );
-                for_row_blocks_zip(out, fan_out, &ws.ones[..batch], 1, par, |o, _| bias_act_rows(o, b, act));
-                continue;
-            }
-            // Rows are independent: each thread runs its block of rows single-threaded,
-            // fusing the product with bias and ELU. No reduction crosses blocks.
-            for_row_blocks_zip(out, fan_out, input, fan_in, par, |o, i| {
+            // out rows = input rows · Wᵀ
+            let product = |o: &mut [f32], i: &[f32], fp: faer::Par| {
                 let rows = o.len() / fan_out;
                 matmul(
                     MatMut::from_row_major_slice_mut(o, rows, fan_out),
@@ -238,10 +225,21 @@ impl Mlp {
                     MatRef::from_row_major_slice(i, rows, fan_in),
                     MatRef::from_row_major_slice(w, fan_out, fan_in).transpose(),
                     1.0f32,
-                    faer::Par::Seq,
+                    fp,
                 );
-                bias_act_rows(o, b, act);
-            });
+            };
+            match faer_gemm(par) {
+                Some(fp) => {
+                    product(out, input, fp);
+                    for_row_blocks_zip(out, fan_out, &ws.ones[..batch], 1, par, |o, _| bias_act_rows(o, b, act));
+                }
+                // Rows are independent: each thread runs its block of rows single-threaded,
+                // fusing the product with bias and ELU. No reduction crosses blocks.
+                None => for_row_blocks_zip(out, fan_out, input, fan_in, par, |o, i| {
+                    product(o, i, faer::Par::Seq);
+                    bias_act_rows(o, b, act);
+                }),
+            }
         }
         &ws.acts[last][..batch * self.output_dim()]
     }
