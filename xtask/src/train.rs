@@ -343,7 +343,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
         replay.push(&st.obs, &st.actions, &targets, &recon_t);
         let m = replay.len();
-        let (obs_r, act_r) = (&replay.obs[..m * 262], &replay.actions[..m * 16]);
+        let (obs_r, act_r) = (&replay.obs[..m * OD], &replay.actions[..m * AD]);
         let mut wrng = Rng::seed_from_u64(mix_seed(seed ^ 0x77, runner.iteration));
         let wm_loss = wm.train(obs_r, act_r, &replay.wm, wcfg.epochs, wcfg.minibatches, &mut wrng);
         let recon_loss = recon.train(obs_r, act_r, &replay.recon, wcfg.epochs, wcfg.minibatches, &mut wrng);
@@ -470,6 +470,10 @@ impl SubstateStats {
     }
 }
 
+/// Policy observation and action widths (what the replay stores per sample).
+const OD: usize = locowm_sim::POLICY_OBS;
+const AD: usize = locowm_sim::ACTIONS;
+
 /// The last `slots` rollouts of observations, actions and both models' targets, in
 /// preallocated rings (filled in order, so the first `len()` samples are the valid ones).
 struct Replay {
@@ -496,8 +500,8 @@ impl Replay {
             per,
             filled: 0,
             next: 0,
-            obs: vec![0.0; m * 262],
-            actions: vec![0.0; m * 16],
+            obs: vec![0.0; m * OD],
+            actions: vec![0.0; m * AD],
             wm: t(horizon),
             recon: t(1),
         }
@@ -515,8 +519,8 @@ impl Replay {
         recon: &locowm_wm::RolloutTargets,
     ) {
         let (k, p) = (self.next, self.per);
-        self.obs[k * p * 262..(k + 1) * p * 262].copy_from_slice(&obs[..p * 262]);
-        self.actions[k * p * 16..(k + 1) * p * 16].copy_from_slice(&actions[..p * 16]);
+        self.obs[k * p * OD..(k + 1) * p * OD].copy_from_slice(&obs[..p * OD]);
+        self.actions[k * p * AD..(k + 1) * p * AD].copy_from_slice(&actions[..p * AD]);
         for (dst, src) in [(&mut self.wm, wm), (&mut self.recon, recon)] {
             let h = dst.horizon;
             dst.targets[k * p * h * 9..(k + 1) * p * h * 9].copy_from_slice(&src.targets);
