@@ -47,6 +47,17 @@ pub(crate) struct WmConfig {
     pub(crate) epochs: usize,
     #[serde(default = "four")]
     pub(crate) minibatches: usize,
+    /// After the last iteration, train the selected policy's world model and Recon model this
+    /// many more rollouts on that frozen policy (0 = off, the paper; needs `[select]`;
+    /// docs/decisions.md, "World model polish").
+    #[serde(default)]
+    pub(crate) polish_iterations: u64,
+    /// Std of the Gaussian noise added to the frozen policy's mean action during the polish.
+    #[serde(default = "polish_noise")]
+    pub(crate) polish_action_noise: f32,
+    /// Learning rate at the end of the polish, reached linearly from the model's own (1e-3).
+    #[serde(default = "polish_lr_end")]
+    pub(crate) polish_lr_end: f32,
 }
 
 impl Default for WmConfig {
@@ -56,8 +67,18 @@ impl Default for WmConfig {
             replay: 1,
             epochs: 5,
             minibatches: 4,
+            polish_iterations: 0,
+            polish_action_noise: polish_noise(),
+            polish_lr_end: polish_lr_end(),
         }
     }
+}
+
+fn polish_noise() -> f32 {
+    0.1
+}
+fn polish_lr_end() -> f32 {
+    1e-3
 }
 
 /// `[select]` section: keep the best base policy by a flat-ground tracking validation run at
@@ -131,6 +152,21 @@ pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
     }
     if p.run.num_envs * p.ppo.steps_per_env < w.minibatches {
         bail!("{origin}: wm.minibatches exceeds the rollout size");
+    }
+    if !(w.polish_action_noise.is_finite() && (0.0..=2.0).contains(&w.polish_action_noise)) {
+        bail!(
+            "{origin}: wm.polish_action_noise must be in [0, 2], got {}",
+            w.polish_action_noise
+        );
+    }
+    if !(w.polish_lr_end.is_finite() && w.polish_lr_end > 0.0 && w.polish_lr_end <= 1e-2) {
+        bail!(
+            "{origin}: wm.polish_lr_end must be in (0, 0.01], got {}",
+            w.polish_lr_end
+        );
+    }
+    if w.polish_iterations > 0 && p.select.speeds.is_empty() {
+        bail!("{origin}: wm.polish_iterations needs [select]: the polish trains the selected policy's models");
     }
     let sel = &p.select;
     if let Some(v) = sel
@@ -428,6 +464,9 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
     }
     bar.finish();
+    if profile.wm.polish_iterations > 0 {
+        polish_best(&out, &profile, wcfg.balance.then(|| stats.weights()))?;
+    }
     eprintln!(
         "done: {} iterations, {} env steps; checkpoint {}",
         runner.iteration,
@@ -471,24 +510,24 @@ impl SubstateStats {
 }
 
 /// Policy observation and action widths (what the replay stores per sample).
-const OD: usize = locowm_sim::POLICY_OBS;
-const AD: usize = locowm_sim::ACTIONS;
+pub(crate) const OD: usize = locowm_sim::POLICY_OBS;
+pub(crate) const AD: usize = locowm_sim::ACTIONS;
 
 /// The last `slots` rollouts of observations, actions and both models' targets, in
 /// preallocated rings (filled in order, so the first `len()` samples are the valid ones).
-struct Replay {
+pub(crate) struct Replay {
     slots: usize,
     per: usize,
     filled: usize,
     next: usize,
-    obs: Vec<f32>,
-    actions: Vec<f32>,
-    wm: locowm_wm::RolloutTargets,
-    recon: locowm_wm::RolloutTargets,
+    pub(crate) obs: Vec<f32>,
+    pub(crate) actions: Vec<f32>,
+    pub(crate) wm: locowm_wm::RolloutTargets,
+    pub(crate) recon: locowm_wm::RolloutTargets,
 }
 
 impl Replay {
-    fn new(slots: usize, per: usize, horizon: usize) -> Self {
+    pub(crate) fn new(slots: usize, per: usize, horizon: usize) -> Self {
         let m = slots * per;
         let t = |h: usize| locowm_wm::RolloutTargets {
             horizon: h,
@@ -507,11 +546,11 @@ impl Replay {
         }
     }
 
-    fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.filled * self.per
     }
 
-    fn push(
+    pub(crate) fn push(
         &mut self,
         obs: &[f32],
         actions: &[f32],
@@ -605,7 +644,7 @@ fn export_best(
     critic: &[usize],
     v: &Validation,
 ) -> Result<()> {
-    let (dir, old, fin) = (out.join("best.new"), out.join("best.old"), out.join("best"));
+    let (dir, old) = (out.join("best.new"), out.join("best.old"));
     for d in [&dir, &old] {
         if d.exists() {
             std::fs::remove_dir_all(d)?;
@@ -628,6 +667,12 @@ fn export_best(
         &dir.join("manifest.json"),
         serde_json::to_string_pretty(&manifest)?.as_bytes(),
     )?;
+    swap_in_best(out)
+}
+
+/// Replaces `out/best/` by the complete set in `out/best.new/`, by renames.
+fn swap_in_best(out: &Path) -> Result<()> {
+    let (dir, old, fin) = (out.join("best.new"), out.join("best.old"), out.join("best"));
     if fin.exists() {
         std::fs::rename(&fin, &old)?;
     }
@@ -636,6 +681,94 @@ fn export_best(
         std::fs::remove_dir_all(&old)?;
     }
     Ok(())
+}
+
+/// The world-model polish of `out/best/` (`[wm] polish_iterations`): the selected policy's
+/// models trained further on rollouts of that frozen policy, written to `best.new/` and
+/// swapped in, then measured by `eval-wm` on held-out rollouts. A `best/` whose manifest
+/// already records a polish is left as it is, so `--resume` after the phase does nothing
+/// more; a polish interrupted before its swap starts again from the unpolished `best/`.
+fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Result<()> {
+    let best = out.join("best");
+    let manifest_path = best.join("manifest.json");
+    if !manifest_path.exists() {
+        eprintln!(
+            "world-model polish skipped: no {} (no checkpoint passed the validation without a fall)",
+            best.display()
+        );
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(&manifest_path)
+        .with_context(|| format!("wm.polish_iterations: reading {}", manifest_path.display()))?;
+    let mut manifest: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", manifest_path.display()))?;
+    if manifest.get("world_model_polish").is_some() {
+        eprintln!("{} already holds the polished world model", best.display());
+        return Ok(());
+    }
+    let Stage1 {
+        actor,
+        world_model: mut wm,
+        mut recon,
+        ..
+    } = load_stage1(&best)?;
+    if let Some(w) = weights {
+        wm.component_weights = w;
+        recon.component_weights = w;
+    }
+    let w = &profile.wm;
+    let cfg = crate::train_wm::PolishConfig {
+        iterations: w.polish_iterations,
+        envs: profile.run.num_envs,
+        steps: profile.ppo.steps_per_env,
+        noise: w.polish_action_noise,
+        seed: profile.run.seed ^ 0x9011_5400,
+        replay: w.replay,
+        epochs: w.epochs,
+        minibatches: w.minibatches,
+        lr_end: w.polish_lr_end,
+        weights_from_first_rollout: false,
+    };
+    eprintln!(
+        "world-model polish: {} rollouts of the selected policy (iteration {}), action noise {}",
+        cfg.iterations, manifest["iteration"], cfg.noise
+    );
+    let t0 = std::time::Instant::now();
+    let bar = locowm_ppo::progress_bar(cfg.iterations, 0);
+    let say = |m: String| {
+        if bar.is_hidden() {
+            eprintln!("{m}")
+        } else {
+            bar.println(m)
+        }
+    };
+    let report = crate::train_wm::polish(&actor, &profile.env, &mut wm, &mut recon, &cfg, say, |i| {
+        bar.set_position(i)
+    })?;
+    bar.finish();
+    let dir = out.join("best.new");
+    for d in [&dir, &out.join("best.old")] {
+        if d.exists() {
+            std::fs::remove_dir_all(d)?;
+        }
+    }
+    std::fs::create_dir_all(&dir)?;
+    for f in ["config.toml", "actor.safetensors"] {
+        atomic_write(&dir.join(f), &std::fs::read(best.join(f))?)?;
+    }
+    wm.save(&dir.join("world_model.safetensors"))?;
+    recon.save(&dir.join("recon_model.safetensors"))?;
+    let mut desc = cfg.describe(&wm, &report);
+    desc["wall_s"] = t0.elapsed().as_secs_f32().into();
+    manifest["world_model_polish"] = desc;
+    manifest["sha256"] = sha256_files(&dir, &STAGE1_FILES)?.into();
+    atomic_write(
+        &dir.join("manifest.json"),
+        serde_json::to_string_pretty(&manifest)?.as_bytes(),
+    )?;
+    swap_in_best(out)?;
+    let envs = profile.run.num_envs.to_string();
+    crate::wm_eval::run(&["--run".into(), best.display().to_string(), "--envs".into(), envs])
 }
 
 /// Keeps the CSV header and the rows of iterations `1..=iteration`; written atomically.
@@ -763,6 +896,15 @@ mod tests {
         let score = best_score(&dir.join("best")).unwrap().unwrap();
         assert!(score.is_finite() && score >= 0.0);
         assert!(dir.join("wm_balance.json").exists());
+        // the world-model polish ran on best/ and was measured
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("best/manifest.json")).unwrap()).unwrap();
+        assert_eq!(m["world_model_polish"]["iterations"], 3, "{m}");
+        assert!(
+            m["world_model_polish"]["held_out_r2_last50"]["wm_gravity_h5"].is_number(),
+            "{m}"
+        );
+        assert!(dir.join("best/wm_eval.json").exists());
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -868,10 +1010,14 @@ mod tests {
         check("[wm]\nbalanced = true\n", "balanced");
         check("[select]\nspeeds = [1.0, 0.0]\n", "select.speeds");
         check("[select]\nspeeds = [1.0]\ntrials = 0\n", "select.trials");
+        check("[wm]\npolish_iterations = 5\n", "wm.polish_iterations needs [select]");
+        check("[wm]\npolish_action_noise = -0.1\n", "wm.polish_action_noise");
+        check("[wm]\npolish_lr_end = 0.0\n", "wm.polish_lr_end");
         let p = dir.join("ok.toml");
         std::fs::write(&p, format!("{base}[wm]\nbalance = true\nreplay = 4\n")).unwrap();
         let prof = load_profile(&p).unwrap();
         assert!(prof.wm.balance && prof.wm.replay == 4 && prof.wm.epochs == 5 && prof.select.speeds.is_empty());
+        assert!(prof.wm.polish_iterations == 0 && prof.wm.polish_lr_end == 1e-3);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

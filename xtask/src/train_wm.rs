@@ -1,10 +1,12 @@
 //! `cargo xtask train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD]
-//! [--seed S] [--balance]`: continues training a Stage-1 run's world model and Recon model on fresh
-//! rollouts of its *frozen* base policy, acting with its mean action plus optional Gaussian
-//! noise. Stage 2 queries the world model with mean actions, while Stage 1 trains it on the
-//! exploration-noised actions of a policy that is still learning; this phase trains it on the
-//! distribution it will be used on (docs/decisions.md, "World model polish"). Writes a new
-//! checkpoint directory: the actor and config copied, both models updated, a sha256 manifest.
+//! [--seed S] [--balance] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR]`: continues
+//! training a Stage-1 run's world model and Recon model on fresh rollouts of its *frozen* base
+//! policy, acting with its mean action plus optional Gaussian noise. Stage 2 queries the world
+//! model with mean actions, while Stage 1 trains it on the exploration-noised actions of a
+//! policy that is still learning; this phase trains it on the distribution it will be used on
+//! (docs/decisions.md, "World model polish"). Writes a new checkpoint directory: the actor and
+//! config copied, both models updated, a sha256 manifest. `train-stage1` runs the same phase
+//! on its selected policy when the profile sets `wm.polish_iterations`.
 
 use std::path::PathBuf;
 
@@ -12,7 +14,7 @@ use anyhow::{Context, Result, bail};
 use locowm_nn::{Parallelism, Rng, SeedableRng, atomic_write, standard_normal};
 use locowm_ppo::mix_seed;
 use locowm_sim::{Go2wVecEnv, RobotModel, default_urdf};
-use locowm_wm::{SubstatePredictor, r_squared_pooled, recon_targets, rollout_targets};
+use locowm_wm::{SubstatePredictor, WorldModelTrainer, r_squared_pooled, recon_targets, rollout_targets};
 
 use crate::Flags;
 
@@ -29,9 +31,19 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let noise: f32 = flags.parsed("--action-noise")?.unwrap_or(0.1);
     let seed: u64 = flags.parsed("--seed")?.unwrap_or(77);
     let balance = flags.switch("--balance");
+    let replay: usize = flags.parsed("--replay")?.unwrap_or(1);
+    let epochs: usize = flags.parsed("--epochs")?.unwrap_or(5);
+    let minibatches: usize = flags.parsed("--minibatches")?.unwrap_or(4);
+    let lr_end: Option<f32> = flags.parsed("--lr-end")?;
     flags.finish()?;
     if envs == 0 || iterations == 0 || !(noise >= 0.0 && noise.is_finite()) {
         bail!("--envs and --iterations must be ≥ 1 and --action-noise a non-negative number");
+    }
+    if !(1..=64).contains(&replay) || epochs == 0 || minibatches == 0 {
+        bail!("--replay must be 1..=64, --epochs and --minibatches at least 1");
+    }
+    if lr_end.is_some_and(|v| !(v.is_finite() && v > 0.0 && v <= 1e-2)) {
+        bail!("--lr-end must be in (0, 0.01]");
     }
     if out == dir {
         bail!("--out must differ from --run: the Stage-1 checkpoint stays as it was");
@@ -42,64 +54,38 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         world_model: mut wm,
         mut recon,
     } = crate::train::load_stage1(&dir)?;
-    let steps = profile.ppo.steps_per_env;
-    let (od, ad) = (locowm_sim::POLICY_OBS, locowm_sim::ACTIONS);
-    let mut env = Go2wVecEnv::new(profile.env.clone(), RobotModel::load(&default_urdf())?, envs);
-    env.reset(seed);
-    let n = steps * envs;
-    let (mut obs, mut act) = (vec![0.0f32; n * od], vec![0.0f32; n * ad]);
-    let (mut recorded, mut done) = (vec![0.0f32; n * 9], vec![false; n]);
-    let mut pred = vec![0.0f32; n * wm.model.horizon() * 9];
-    let mut ws = actor.workspace(envs);
-    let mut rng = Rng::seed_from_u64(seed ^ 0xA11CE);
-    let bar = locowm_ppo::progress_bar(iterations, 0);
-    let (mut r2_wm, mut r2_recon) = (Vec::new(), Vec::new());
-    for it in 0..iterations {
-        for t in 0..steps {
-            let o = &mut obs[t * envs * od..(t + 1) * envs * od];
-            o.copy_from_slice(env.observations().0);
-            let a = &mut act[t * envs * ad..(t + 1) * envs * ad];
-            a.copy_from_slice(actor.forward(o, envs, &mut ws, Parallelism::from_pool()));
-            if noise > 0.0 {
-                a.iter_mut().for_each(|v| *v += noise * standard_normal(&mut rng));
-            }
-            let out = env.step(a);
-            recorded[t * envs * 9..(t + 1) * envs * 9].copy_from_slice(&out.info.wm_target);
-            for e in 0..envs {
-                done[t * envs + e] = out.terminated[e] || out.truncated[e];
-            }
-        }
-        let targets = rollout_targets(&recorded, &done, envs, wm.model.horizon());
-        let rt = recon_targets(&recorded, envs);
-        if balance && it == 0 {
-            // weight each component by 1 / its variance (mean weight 1), from this rollout
-            let mut stats = crate::train::SubstateStats::default();
-            stats.push_rows(&recorded);
-            let w = stats.weights();
-            wm.component_weights = w;
-            recon.component_weights = w;
-            bar.println(format!("component weights {w:.3?}"));
-        }
-        // held out: this rollout, before training on it
-        wm.model.predict(&obs, &act, n, &mut pred);
-        r2_wm.push(r_squared_pooled(&pred, &targets, 4..5, 6..9));
-        recon.model.predict(&obs, &act, n, &mut pred[..n * 9]);
-        r2_recon.push(r_squared_pooled(&pred[..n * 9], &rt, 0..1, 6..9));
-        let mut wrng = Rng::seed_from_u64(mix_seed(seed ^ 0x78, it));
-        wm.train(&obs, &act, &targets, 5, 4, &mut wrng);
-        recon.train(&obs, &act, &rt, 5, 4, &mut wrng);
-        bar.set_position(it + 1);
-        if (it + 1) % 50 == 0 || it + 1 == iterations {
-            let k = r2_wm.len().saturating_sub(50);
-            let m = |v: &[f32]| v[k..].iter().filter(|x| x.is_finite()).sum::<f32>() / (v.len() - k) as f32;
-            bar.println(format!(
-                "iteration {}: held-out R², last 50 rollouts: 5-step gravity {:.3}, Recon gravity {:.3}",
-                it + 1,
-                m(&r2_wm),
-                m(&r2_recon)
-            ));
+    if balance {
+        // the run's running statistics if it kept them, else the first polish rollout's
+        let stats = dir.join("wm_balance.json");
+        if stats.exists() {
+            let s: crate::train::SubstateStats = serde_json::from_str(&std::fs::read_to_string(&stats)?)
+                .with_context(|| format!("{}: not a substate-statistics file", stats.display()))?;
+            wm.component_weights = s.weights();
+            recon.component_weights = s.weights();
         }
     }
+    let cfg = PolishConfig {
+        iterations,
+        envs,
+        steps: profile.ppo.steps_per_env,
+        noise,
+        seed,
+        replay,
+        epochs,
+        minibatches,
+        lr_end: lr_end.unwrap_or(wm.learning_rate),
+        weights_from_first_rollout: balance && !dir.join("wm_balance.json").exists(),
+    };
+    let bar = locowm_ppo::progress_bar(iterations, 0);
+    let report = polish(
+        &actor,
+        &profile.env,
+        &mut wm,
+        &mut recon,
+        &cfg,
+        |m| bar.println(m),
+        |i| bar.set_position(i),
+    )?;
     bar.finish();
     std::fs::create_dir_all(&out)?;
     for f in ["actor.safetensors", "config.toml"] {
@@ -111,9 +97,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let manifest = serde_json::json!({
         "method": "Base Policy",
         "stage1_run": dir.display().to_string(),
-        "world_model_polish": {"iterations": iterations, "envs": envs, "steps_per_env": steps,
-                               "action_noise": noise, "seed": seed, "balanced_loss": balance,
-                               "component_weights": wm.component_weights.to_vec()},
+        "world_model_polish": cfg.describe(&wm, &report),
         "sha256": files,
     });
     atomic_write(
@@ -122,6 +106,138 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     )?;
     eprintln!("wrote {}", out.display());
     Ok(())
+}
+
+/// Settings of one world-model polish phase.
+pub(crate) struct PolishConfig {
+    pub(crate) iterations: u64,
+    pub(crate) envs: usize,
+    pub(crate) steps: usize,
+    /// Std of the Gaussian noise on the frozen policy's mean action.
+    pub(crate) noise: f32,
+    pub(crate) seed: u64,
+    /// Rollouts kept as the training set.
+    pub(crate) replay: usize,
+    pub(crate) epochs: usize,
+    pub(crate) minibatches: usize,
+    /// Learning rate at the last rollout, reached linearly from the models' own.
+    pub(crate) lr_end: f32,
+    /// Set both models' component weights to 1 / variance of the first polish rollout.
+    pub(crate) weights_from_first_rollout: bool,
+}
+
+/// Held-out R² over the last 50 polish rollouts, each measured before training on it.
+pub(crate) struct PolishReport {
+    pub(crate) wm_gravity_h5: f32,
+    pub(crate) recon_gravity: f32,
+}
+
+impl PolishConfig {
+    pub(crate) fn describe(&self, wm: &WorldModelTrainer, r: &PolishReport) -> serde_json::Value {
+        serde_json::json!({"iterations": self.iterations, "envs": self.envs, "steps_per_env": self.steps,
+            "action_noise": self.noise, "seed": self.seed, "replay": self.replay, "epochs": self.epochs,
+            "minibatches": self.minibatches, "lr_end": self.lr_end,
+            "component_weights": wm.component_weights.to_vec(),
+            "held_out_r2_last50": {"wm_gravity_h5": r.wm_gravity_h5, "recon_gravity": r.recon_gravity}})
+    }
+}
+
+/// Trains `wm` and `recon` on `cfg.iterations` fresh rollouts of the frozen `actor` (mean
+/// action + noise) in `env_cfg`'s environment, `cfg.replay` rollouts at a time, with the
+/// learning rate going linearly from the models' own to `cfg.lr_end`. The models only read
+/// stored numbers, so the actor is untouched.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn polish(
+    actor: &locowm_nn::Mlp,
+    env_cfg: &locowm_sim::EnvConfig,
+    wm: &mut WorldModelTrainer,
+    recon: &mut WorldModelTrainer,
+    cfg: &PolishConfig,
+    mut say: impl FnMut(String),
+    mut progress: impl FnMut(u64),
+) -> Result<PolishReport> {
+    let (envs, steps, seed) = (cfg.envs, cfg.steps, cfg.seed);
+    let (od, ad) = (locowm_sim::POLICY_OBS, locowm_sim::ACTIONS);
+    let mut env = Go2wVecEnv::new(env_cfg.clone(), RobotModel::load(&default_urdf())?, envs);
+    env.reset(seed);
+    let n = steps * envs;
+    let (mut obs, mut act) = (vec![0.0f32; n * od], vec![0.0f32; n * ad]);
+    let (mut recorded, mut done) = (vec![0.0f32; n * 9], vec![false; n]);
+    let h = wm.model.horizon();
+    let mut pred = vec![0.0f32; n * h * 9];
+    let mut replay = crate::train::Replay::new(cfg.replay, n, h);
+    let mut ws = actor.workspace(envs);
+    let mut rng = Rng::seed_from_u64(seed ^ 0xA11CE);
+    let (lr0, lr0_recon) = (wm.learning_rate, recon.learning_rate);
+    let (mut r2_wm, mut r2_recon) = (Vec::new(), Vec::new());
+    for it in 0..cfg.iterations {
+        for t in 0..steps {
+            let o = &mut obs[t * envs * od..(t + 1) * envs * od];
+            o.copy_from_slice(env.observations().0);
+            let a = &mut act[t * envs * ad..(t + 1) * envs * ad];
+            a.copy_from_slice(actor.forward(o, envs, &mut ws, Parallelism::from_pool()));
+            if cfg.noise > 0.0 {
+                a.iter_mut().for_each(|v| *v += cfg.noise * standard_normal(&mut rng));
+            }
+            let out = env.step(a);
+            recorded[t * envs * 9..(t + 1) * envs * 9].copy_from_slice(&out.info.wm_target);
+            for e in 0..envs {
+                done[t * envs + e] = out.terminated[e] || out.truncated[e];
+            }
+        }
+        let targets = rollout_targets(&recorded, &done, envs, h);
+        let rt = recon_targets(&recorded, envs);
+        if cfg.weights_from_first_rollout && it == 0 {
+            let mut stats = crate::train::SubstateStats::default();
+            stats.push_rows(&recorded);
+            let w = stats.weights();
+            wm.component_weights = w;
+            recon.component_weights = w;
+            say(format!("component weights {w:.3?}"));
+        }
+        // held out: this rollout, before training on it
+        wm.model.predict(&obs, &act, n, &mut pred);
+        r2_wm.push(r_squared_pooled(&pred, &targets, h - 1..h, 6..9));
+        recon.model.predict(&obs, &act, n, &mut pred[..n * 9]);
+        r2_recon.push(r_squared_pooled(&pred[..n * 9], &rt, 0..1, 6..9));
+        replay.push(&obs, &act, &targets, &rt);
+        let frac = if cfg.iterations > 1 {
+            it as f32 / (cfg.iterations - 1) as f32
+        } else {
+            1.0
+        };
+        wm.learning_rate = lr0 + (cfg.lr_end - lr0) * frac;
+        recon.learning_rate = lr0_recon + (cfg.lr_end - lr0_recon) * frac;
+        let m = replay.len();
+        let (o, a) = (&replay.obs[..m * od], &replay.actions[..m * ad]);
+        let mut wrng = Rng::seed_from_u64(mix_seed(seed ^ 0x78, it));
+        wm.train(o, a, &replay.wm, cfg.epochs, cfg.minibatches, &mut wrng);
+        recon.train(o, a, &replay.recon, cfg.epochs, cfg.minibatches, &mut wrng);
+        progress(it + 1);
+        if (it + 1) % 50 == 0 || it + 1 == cfg.iterations {
+            say(format!(
+                "polish rollout {}: held-out R², last 50 rollouts: {h}-step gravity {:.3}, Recon gravity {:.3} (lr {:.2e})",
+                it + 1,
+                last50(&r2_wm),
+                last50(&r2_recon),
+                wm.learning_rate
+            ));
+        }
+    }
+    Ok(PolishReport {
+        wm_gravity_h5: last50(&r2_wm),
+        recon_gravity: last50(&r2_recon),
+    })
+}
+
+/// Mean of the finite values among the last 50.
+fn last50(v: &[f32]) -> f32 {
+    let tail: Vec<f32> = v[v.len().saturating_sub(50)..]
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .collect();
+    tail.iter().sum::<f32>() / tail.len().max(1) as f32
 }
 
 #[cfg(test)]
@@ -153,6 +269,8 @@ mod tests {
         assert!(e(&["--run", "a"]).contains("--out"));
         assert!(e(&["--run", "a", "--out", "a"]).contains("must differ"));
         assert!(e(&["--run", "a", "--out", "b", "--action-noise", "-1"]).contains("non-negative"));
+        assert!(e(&["--run", "a", "--out", "b", "--replay", "0"]).contains("--replay"));
+        assert!(e(&["--run", "a", "--out", "b", "--lr-end", "1"]).contains("--lr-end"));
         assert!(e(&["--run", "/no/such/run", "--out", "b"]).contains("/no/such/run/config.toml"));
     }
 }
