@@ -6,7 +6,9 @@ use rand::Rng;
 
 use crate::activation::{bias_act_rows, elu, elu_backward_from_output};
 use crate::error::NnError;
-use crate::par::{Parallelism, for_output_blocks, for_row_blocks_zip};
+use rayon::prelude::*;
+
+use crate::par::{PAR_ELEMS, Parallelism, for_row_blocks_zip};
 
 /// faer's parallelism for a whole product under [`Parallelism::FaerGemm`], else `None`
 /// (the product is split into per-thread blocks instead).
@@ -72,7 +74,19 @@ pub struct MlpWorkspace {
     grad_a: Vec<f32>,
     grad_b: Vec<f32>,
     ones: Vec<f32>,
+    /// Hidden-layer outputs of the row-task passes, task-major: each task's block of rows
+    /// holds its rows of every hidden layer, layer after layer.
+    hidden: Vec<f32>,
+    /// One parameter-gradient buffer per row task when there are several (grown on first use).
+    grad_tasks: Vec<f32>,
+    /// How the last forward pass laid out its activations: `Some((batch, rows per task))`
+    /// for row tasks (`hidden`), `None` for whole layers (`acts`).
+    rows_layout: Option<(usize, usize)>,
 }
+
+/// Rows per sub-block of a row task: one sub-block's activations of a 512-wide layer
+/// (512 KiB) stay in cache from one layer to the next.
+const SUB_ROWS: usize = 256;
 
 impl MlpWorkspace {
     /// The largest batch this workspace serves.
@@ -193,6 +207,9 @@ impl Mlp {
             grad_a: vec![0.0; capacity * widest],
             grad_b: vec![0.0; capacity * widest],
             ones: vec![1.0; capacity],
+            hidden: vec![0.0; capacity * self.sizes[1..self.sizes.len() - 1].iter().sum::<usize>()],
+            grad_tasks: Vec::new(),
+            rows_layout: None,
         }
     }
 
@@ -209,47 +226,34 @@ impl Mlp {
             ws.capacity
         );
         let last = self.num_layers() - 1;
-        for l in 0..=last {
-            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
-            let (w, b) = self.layer(l);
-            let (before, after) = ws.acts.split_at_mut(l);
-            let input: &[f32] = if l == 0 { x } else { &before[l - 1][..batch * fan_in] };
-            let out = &mut after[0][..batch * fan_out];
-            let act = l < last;
-            // out rows = input rows · Wᵀ
-            let product = |o: &mut [f32], i: &[f32], fp: faer::Par| {
-                let rows = o.len() / fan_out;
-                matmul(
-                    MatMut::from_row_major_slice_mut(o, rows, fan_out),
-                    Accum::Replace,
-                    MatRef::from_row_major_slice(i, rows, fan_in),
-                    MatRef::from_row_major_slice(w, fan_out, fan_in).transpose(),
-                    1.0f32,
-                    fp,
-                );
-            };
-            match faer_gemm(par) {
-                Some(fp) => {
-                    product(out, input, fp);
-                    for_row_blocks_zip(out, fan_out, &ws.ones[..batch], 1, par, |o, _| bias_act_rows(o, b, act));
+        match faer_gemm(par) {
+            Some(fp) => {
+                for l in 0..=last {
+                    let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+                    let (w, b) = self.layer(l);
+                    let (before, after) = ws.acts.split_at_mut(l);
+                    let input: &[f32] = if l == 0 { x } else { &before[l - 1][..batch * fan_in] };
+                    let out = &mut after[0][..batch * fan_out];
+                    rows_times_wt(out, input, w, fan_in, fp);
+                    for_row_blocks_zip(out, fan_out, &ws.ones[..batch], 1, par, |o, _| {
+                        bias_act_rows(o, b, l < last)
+                    });
                 }
-                // Rows are independent: each thread runs its block of rows single-threaded,
-                // fusing the product with bias and ELU. No reduction crosses blocks.
-                None => for_row_blocks_zip(out, fan_out, input, fan_in, par, |o, i| {
-                    product(o, i, faer::Par::Seq);
-                    bias_act_rows(o, b, act);
-                }),
+                ws.rows_layout = None;
             }
+            None => self.forward_rows(x, batch, ws, par),
         }
         &ws.acts[last][..batch * self.output_dim()]
     }
 
     /// Backward pass for the batch last given to [`Mlp::forward`] with the same `x` and `ws`.
     /// `dout` is ∂L/∂output (`batch × output`). Writes ∂L/∂params into `grads` (overwriting;
-    /// same layout as [`Mlp::params`]) and, when `dx` is given, ∂L/∂x into it.
+    /// same layout as [`Mlp::params`]) and, when `dx` is given, ∂L/∂x into it. It runs as
+    /// the forward pass was split (row tasks, or whole layers after a
+    /// [`Parallelism::FaerGemm`] forward, when `par` sets faer's threads).
     ///
     /// # Panics
-    /// On any shape mismatch.
+    /// On any shape mismatch, or a `batch` other than the forward pass's.
     #[allow(clippy::too_many_arguments)]
     pub fn backward(
         &self,
@@ -258,7 +262,7 @@ impl Mlp {
         ws: &mut MlpWorkspace,
         dout: &[f32],
         grads: &mut [f32],
-        mut dx: Option<&mut [f32]>,
+        dx: Option<&mut [f32]>,
         par: Parallelism,
     ) {
         assert_eq!(x.len(), batch * self.input_dim(), "backward: input shape");
@@ -267,6 +271,235 @@ impl Mlp {
         if let Some(dx) = dx.as_deref() {
             assert_eq!(dx.len(), x.len(), "backward: dx shape");
         }
+        match ws.rows_layout {
+            Some((rows, per)) => {
+                assert_eq!(rows, batch, "backward: batch differs from the forward pass");
+                self.backward_rows(x, batch, ws, dout, grads, dx, per)
+            }
+            None => {
+                let fp = faer_gemm(par).unwrap_or(faer::Par::Seq);
+                self.backward_layers(x, batch, ws, dout, grads, dx, fp, par)
+            }
+        }
+    }
+
+    /// Where hidden layer `l`'s output starts inside a task's block of `rows` rows of
+    /// `hidden` (for `l` = the last layer: the block's end).
+    fn hidden_offset(&self, l: usize, rows: usize) -> usize {
+        rows * self.sizes[1..=l].iter().sum::<usize>()
+    }
+
+    /// Row tasks: the batch is cut into one contiguous block of rows per thread, and each
+    /// task runs every layer on its rows, `SUB_ROWS` at a time, single-threaded. No barrier
+    /// between layers, and a layer's output is read back while it is still in cache.
+    fn forward_rows(&self, x: &[f32], batch: usize, ws: &mut MlpWorkspace, par: Parallelism) {
+        let widest = *self.sizes.iter().max().unwrap();
+        let tasks = if batch * widest < PAR_ELEMS {
+            1
+        } else {
+            par.threads().clamp(1, batch.max(1))
+        };
+        let per = batch.div_ceil(tasks).max(1);
+        ws.rows_layout = Some((batch, per));
+        let (id, od) = (self.input_dim(), self.output_dim());
+        let hw = ws.hidden.len() / ws.capacity;
+        let last = ws.acts.len() - 1;
+        let out = &mut ws.acts[last][..batch * od];
+        let hidden = &mut ws.hidden[..batch * hw];
+        let task = |((hid, x), out): ((&mut [f32], &[f32]), &mut [f32])| self.forward_task(hid, x, out);
+        if tasks == 1 {
+            task(((hidden, x), out));
+        } else {
+            hidden
+                .par_chunks_mut(per * hw)
+                .zip(x.par_chunks(per * id))
+                .zip(out.par_chunks_mut(per * od))
+                .for_each(task);
+        }
+    }
+
+    /// One row task of [`Mlp::forward_rows`]: `x` is its rows of the input, `hid` its block
+    /// of `hidden`, `out` its rows of the output.
+    fn forward_task(&self, hid: &mut [f32], x: &[f32], out: &mut [f32]) {
+        let last = self.num_layers() - 1;
+        let rows = x.len() / self.input_dim();
+        for r0 in (0..rows).step_by(SUB_ROWS) {
+            let m = SUB_ROWS.min(rows - r0);
+            for l in 0..=last {
+                let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+                let (w, b) = self.layer(l);
+                // layer l-1's block ends where layer l's begins (the last layer writes `out`)
+                let (below, here) = hid.split_at_mut(self.hidden_offset(l, rows));
+                let input: &[f32] = if l == 0 {
+                    &x[r0 * fan_in..(r0 + m) * fan_in]
+                } else {
+                    let at = self.hidden_offset(l - 1, rows) + r0 * fan_in;
+                    &below[at..at + m * fan_in]
+                };
+                let dst: &mut [f32] = if l == last {
+                    &mut out[r0 * fan_out..(r0 + m) * fan_out]
+                } else {
+                    &mut here[r0 * fan_out..(r0 + m) * fan_out]
+                };
+                rows_times_wt(dst, input, w, fan_in, faer::Par::Seq);
+                bias_act_rows(dst, b, l < last);
+            }
+        }
+    }
+
+    /// The backward pass as the row tasks of the forward pass: each task accumulates the
+    /// parameter gradients of its rows over its sub-blocks, and the task sums are added in
+    /// task order, so the result depends on the thread count but not on scheduling.
+    #[allow(clippy::too_many_arguments)]
+    fn backward_rows(
+        &self,
+        x: &[f32],
+        batch: usize,
+        ws: &mut MlpWorkspace,
+        dout: &[f32],
+        grads: &mut [f32],
+        dx: Option<&mut [f32]>,
+        per: usize,
+    ) {
+        let widest = *self.sizes.iter().max().unwrap();
+        let np = self.params.len();
+        let (id, od) = (self.input_dim(), self.output_dim());
+        let hw = ws.hidden.len() / ws.capacity;
+        let MlpWorkspace {
+            hidden,
+            grad_a,
+            grad_b,
+            ones,
+            grad_tasks,
+            ..
+        } = ws;
+        let (hidden, ones) = (&hidden[..batch * hw], &ones[..]);
+        let (cur, next) = (&mut grad_a[..batch * widest], &mut grad_b[..batch * widest]);
+        let used = batch.div_ceil(per);
+        if used <= 1 {
+            self.backward_task(hidden, cur, next, grads, x, dout, dx, ones);
+            return;
+        }
+        if grad_tasks.len() < used * np {
+            grad_tasks.resize(used * np, 0.0);
+        }
+        let parts = hidden
+            .par_chunks(per * hw)
+            .zip(cur.par_chunks_mut(per * widest))
+            .zip(next.par_chunks_mut(per * widest))
+            .zip(grad_tasks.par_chunks_mut(np))
+            .zip(x.par_chunks(per * id))
+            .zip(dout.par_chunks(per * od));
+        match dx {
+            Some(dx) => parts
+                .zip(dx.par_chunks_mut(per * id))
+                .for_each(|((((((h, c), n), g), x), d), dx)| self.backward_task(h, c, n, g, x, d, Some(dx), ones)),
+            None => parts.for_each(|(((((h, c), n), g), x), d)| self.backward_task(h, c, n, g, x, d, None, ones)),
+        }
+        let chunk = np.div_ceil(used);
+        grads.par_chunks_mut(chunk).enumerate().for_each(|(c, g)| {
+            let at = c * chunk;
+            g.copy_from_slice(&grad_tasks[at..at + g.len()]);
+            for t in 1..used {
+                let src = &grad_tasks[t * np + at..t * np + at + g.len()];
+                g.iter_mut().zip(src).for_each(|(a, b)| *a += b);
+            }
+        });
+    }
+
+    /// One row task of [`Mlp::backward_rows`] over its rows `x`/`dout`/`dx` and its block
+    /// `hid` of the hidden outputs; `cur`/`next` are its scratch, `g` its gradient sum.
+    #[allow(clippy::too_many_arguments)]
+    fn backward_task(
+        &self,
+        hid: &[f32],
+        cur: &mut [f32],
+        next: &mut [f32],
+        g: &mut [f32],
+        x: &[f32],
+        dout: &[f32],
+        mut dx: Option<&mut [f32]>,
+        ones: &[f32],
+    ) {
+        let last = self.num_layers() - 1;
+        let (id, od) = (self.input_dim(), self.output_dim());
+        let rows = x.len() / id;
+        let seq = faer::Par::Seq;
+        if rows == 0 {
+            g.fill(0.0);
+            return;
+        }
+        for r0 in (0..rows).step_by(SUB_ROWS) {
+            let m = SUB_ROWS.min(rows - r0);
+            let (mut cur, mut next) = (&mut cur[..], &mut next[..]);
+            cur[..m * od].copy_from_slice(&dout[r0 * od..(r0 + m) * od]);
+            let acc = if r0 == 0 { Accum::Replace } else { Accum::Add };
+            for l in (0..=last).rev() {
+                let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+                let (wo, bo) = self.offsets[l];
+                // cur holds ∂L/∂z of this layer (ELU' was applied when it was produced)
+                let dz = MatRef::from_row_major_slice(&cur[..m * fan_out], m, fan_out);
+                let input: &[f32] = if l == 0 {
+                    &x[r0 * fan_in..(r0 + m) * fan_in]
+                } else {
+                    let at = self.hidden_offset(l - 1, rows) + r0 * fan_in;
+                    &hid[at..at + m * fan_in]
+                };
+                let (gw, gb) = g[wo..bo + fan_out].split_at_mut(bo - wo);
+                let input_m = MatRef::from_row_major_slice(input, m, fan_in);
+                let gw = MatMut::from_row_major_slice_mut(gw, fan_out, fan_in);
+                matmul(gw, acc, dz.transpose(), input_m, 1.0f32, seq);
+                let ones = MatRef::from_row_major_slice(&ones[..m], 1, m);
+                matmul(
+                    MatMut::from_row_major_slice_mut(gb, 1, fan_out),
+                    acc,
+                    ones,
+                    dz,
+                    1.0f32,
+                    seq,
+                );
+                let w = MatRef::from_row_major_slice(&self.params[wo..bo], fan_out, fan_in);
+                if l > 0 {
+                    let d = &mut next[..m * fan_in];
+                    matmul(
+                        MatMut::from_row_major_slice_mut(d, m, fan_in),
+                        Accum::Replace,
+                        dz,
+                        w,
+                        1.0f32,
+                        seq,
+                    );
+                    elu_backward_from_output(d, input);
+                    std::mem::swap(&mut cur, &mut next);
+                } else if let Some(dx) = dx.as_deref_mut() {
+                    let d = &mut dx[r0 * id..(r0 + m) * id];
+                    matmul(
+                        MatMut::from_row_major_slice_mut(d, m, id),
+                        Accum::Replace,
+                        dz,
+                        w,
+                        1.0f32,
+                        seq,
+                    );
+                }
+            }
+        }
+    }
+
+    /// The backward pass layer by layer, every product whole on faer's parallel GEMM
+    /// ([`Parallelism::FaerGemm`]).
+    #[allow(clippy::too_many_arguments)]
+    fn backward_layers(
+        &self,
+        x: &[f32],
+        batch: usize,
+        ws: &mut MlpWorkspace,
+        dout: &[f32],
+        grads: &mut [f32],
+        mut dx: Option<&mut [f32]>,
+        fp: faer::Par,
+        par: Parallelism,
+    ) {
         let last = self.num_layers() - 1;
         let MlpWorkspace {
             acts,
@@ -280,42 +513,54 @@ impl Mlp {
         for l in (0..=last).rev() {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
             let (wo, bo) = self.offsets[l];
-            // cur holds ∂L/∂z of this layer (ELU' was applied when it was produced).
-            let dz: &[f32] = &cur[..batch * fan_out];
+            let dz = MatRef::from_row_major_slice(&cur[..batch * fan_out], batch, fan_out);
             let input: &[f32] = if l == 0 { x } else { &acts[l - 1][..batch * fan_in] };
             let (gw, gb) = grads[wo..bo + fan_out].split_at_mut(bo - wo);
-            let ones = &ones[..batch];
-            let w = &self.params[wo..bo];
-            let shape = (batch, fan_in, fan_out);
-            let dst: Option<&mut [f32]> = if l > 0 {
-                Some(&mut next[..batch * fan_in])
+            let input_m = MatRef::from_row_major_slice(input, batch, fan_in);
+            matmul(
+                MatMut::from_row_major_slice_mut(gw, fan_out, fan_in),
+                Accum::Replace,
+                dz.transpose(),
+                input_m,
+                1.0f32,
+                fp,
+            );
+            let ones = MatRef::from_row_major_slice(&ones[..batch], 1, batch);
+            matmul(
+                MatMut::from_row_major_slice_mut(gb, 1, fan_out),
+                Accum::Replace,
+                ones,
+                dz,
+                1.0f32,
+                faer::Par::Seq,
+            );
+            let w = MatRef::from_row_major_slice(&self.params[wo..bo], fan_out, fan_in);
+            let dst: &mut [f32] = if l > 0 {
+                &mut next[..batch * fan_in]
+            } else if let Some(dx) = dx.as_deref_mut() {
+                dx
             } else {
-                dx.as_deref_mut()
+                break;
             };
-            let below = (l > 0).then(|| &acts[l - 1][..batch * fan_in]);
-            let threads = par.threads();
-            match dst {
-                // dW and ∂L/∂input cost the same and are independent: on several threads,
-                // each half of the pool takes one, so each product stays whole.
-                Some(dst) if threads >= 2 && matches!(par, Parallelism::Rayon(_)) => {
-                    let (pa, pb) = (
-                        Parallelism::Rayon(threads / 2),
-                        Parallelism::Rayon(threads - threads / 2),
-                    );
-                    rayon::join(
-                        || weight_grads(gw, gb, dz, input, ones, shape, pa),
-                        || input_grads(dst, dz, w, below, shape, pb),
-                    );
-                }
-                Some(dst) => {
-                    weight_grads(gw, gb, dz, input, ones, shape, par);
-                    input_grads(dst, dz, w, below, shape, par);
-                }
-                None => weight_grads(gw, gb, dz, input, ones, shape, par),
-            }
+            matmul(
+                MatMut::from_row_major_slice_mut(dst, batch, fan_in),
+                Accum::Replace,
+                dz,
+                w,
+                1.0f32,
+                fp,
+            );
             if l == 0 {
                 break;
             }
+            for_row_blocks_zip(
+                dst,
+                fan_in,
+                &acts[l - 1][..batch * fan_in],
+                fan_in,
+                par,
+                elu_backward_from_output,
+            );
             std::mem::swap(&mut cur, &mut next);
         }
     }
@@ -346,76 +591,18 @@ impl Mlp {
     }
 }
 
-/// `dW = dzᵀ · input` and `db = 1ᵀ · dz` for one layer, `shape = (batch, fan_in, fan_out)`;
-/// split over blocks of output units (no sum shared between threads) or, under
-/// [`Parallelism::FaerGemm`], one product on faer's parallel GEMM.
-fn weight_grads(
-    gw: &mut [f32],
-    gb: &mut [f32],
-    dz: &[f32],
-    input: &[f32],
-    ones: &[f32],
-    (batch, fan_in, fan_out): (usize, usize, usize),
-    par: Parallelism,
-) {
-    // output units o0..o0+n: gw block = dz[:, o0..]ᵀ · input, gb block = 1ᵀ · dz[:, o0..]
-    let block = |o0: usize, gw: &mut [f32], gb: &mut [f32], fp: faer::Par| {
-        let n = gb.len();
-        let dz_blk = MatRef::from_row_major_slice(dz, batch, fan_out).subcols(o0, n);
-        matmul(
-            MatMut::from_row_major_slice_mut(gw, n, fan_in),
-            Accum::Replace,
-            dz_blk.transpose(),
-            MatRef::from_row_major_slice(input, batch, fan_in),
-            1.0f32,
-            fp,
-        );
-        matmul(
-            MatMut::from_row_major_slice_mut(gb, 1, n),
-            Accum::Replace,
-            MatRef::from_row_major_slice(ones, 1, batch),
-            dz_blk,
-            1.0f32,
-            faer::Par::Seq,
-        );
-    };
-    match faer_gemm(par) {
-        Some(fp) => block(0, gw, gb, fp),
-        None => for_output_blocks(gw, gb, fan_in, batch * fan_out, par, |o0, gw, gb| {
-            block(o0, gw, gb, faer::Par::Seq)
-        }),
-    }
-}
-
-/// `∂L/∂input = dz · W` for one layer, then, when `below` (the layer's input activations)
-/// is given, ELU' of the layer below; split over blocks of rows.
-fn input_grads(
-    dst: &mut [f32],
-    dz: &[f32],
-    w: &[f32],
-    below: Option<&[f32]>,
-    (_batch, fan_in, fan_out): (usize, usize, usize),
-    par: Parallelism,
-) {
-    // rows of dst from the same rows of dz: dst = dz · W
-    let rows = |d: &mut [f32], z: &[f32], fp: faer::Par| {
-        let r = d.len() / fan_in;
-        matmul(
-            MatMut::from_row_major_slice_mut(d, r, fan_in),
-            Accum::Replace,
-            MatRef::from_row_major_slice(z, r, fan_out),
-            MatRef::from_row_major_slice(w, fan_out, fan_in),
-            1.0f32,
-            fp,
-        );
-    };
-    match faer_gemm(par) {
-        Some(fp) => rows(dst, dz, fp),
-        None => for_row_blocks_zip(dst, fan_in, dz, fan_out, par, |d, z| rows(d, z, faer::Par::Seq)),
-    }
-    if let Some(below) = below {
-        for_row_blocks_zip(dst, fan_in, below, fan_in, par, elu_backward_from_output);
-    }
+/// `out = input · Wᵀ` for the row-major `input` (`rows × fan_in`) and `W` (`fan_out × fan_in`).
+fn rows_times_wt(out: &mut [f32], input: &[f32], w: &[f32], fan_in: usize, fp: faer::Par) {
+    let rows = input.len() / fan_in;
+    let fan_out = w.len() / fan_in;
+    matmul(
+        MatMut::from_row_major_slice_mut(out, rows, fan_out),
+        Accum::Replace,
+        MatRef::from_row_major_slice(input, rows, fan_in),
+        MatRef::from_row_major_slice(w, fan_out, fan_in).transpose(),
+        1.0f32,
+        fp,
+    );
 }
 
 /// `out = W·x + b` for a row-major `W` of shape `[out.len(), x.len()]`, with eight

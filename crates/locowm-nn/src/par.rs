@@ -9,7 +9,8 @@ pub enum Parallelism {
     /// One thread. Use this for batch-1 and per-environment work.
     Seq,
     /// Rayon's current pool, split into at most this many tasks (`0` = the pool's size):
-    /// each task runs its block of rows (or of output units) as one single-threaded product.
+    /// each task runs a contiguous block of the batch's rows through every layer,
+    /// single-threaded (the backward pass sums the tasks' parameter gradients in task order).
     Rayon(usize),
     /// Like [`Parallelism::Rayon`] for the elementwise work, but every matrix product goes
     /// whole to faer's own parallel GEMM with this many threads (`0` = the pool's size).
@@ -37,7 +38,7 @@ impl Parallelism {
 }
 
 /// Below this many elements an elementwise pass is not worth splitting across threads.
-const PAR_ELEMS: usize = 1 << 15;
+pub(crate) const PAR_ELEMS: usize = 1 << 15;
 
 /// Runs `f` on contiguous blocks of whole rows of the row-major `data` (`cols` wide) and
 /// the matching rows of `other`, in parallel when the work is large enough. Blocks are
@@ -60,28 +61,4 @@ pub(crate) fn for_row_blocks_zip(
     data.par_chunks_mut(rows_per * cols)
         .zip(other.par_chunks(rows_per * other_cols))
         .for_each(|(a, b)| f(a, b));
-}
-
-/// Splits a layer's weight gradient `gw` (`out × fan_in`, row-major) and bias gradient `gb`
-/// (`out`) into blocks of whole output rows and runs `f(first_row, gw_block, gb_block)` on
-/// each, in parallel when the work is large enough. Blocks are disjoint.
-pub(crate) fn for_output_blocks(
-    gw: &mut [f32],
-    gb: &mut [f32],
-    fan_in: usize,
-    work: usize,
-    par: Parallelism,
-    f: impl Fn(usize, &mut [f32], &mut [f32]) + Sync + Send,
-) {
-    let threads = par.threads();
-    let out = gb.len();
-    if threads <= 1 || work < PAR_ELEMS || out < 2 * threads {
-        f(0, gw, gb);
-        return;
-    }
-    let per = out.div_ceil(threads);
-    gw.par_chunks_mut(per * fan_in)
-        .zip(gb.par_chunks_mut(per))
-        .enumerate()
-        .for_each(|(k, (w, b))| f(k * per, w, b));
 }

@@ -77,29 +77,53 @@ fn batch_one_path_matches_batched_forward() {
 
 #[test]
 fn parallel_forward_and_backward_equal_sequential() {
-    let m = net(&[64, 128, 32], 6);
-    let batch = 1024;
+    // two hidden layers, a batch that is no multiple of the 256-row sub-block, input gradients
+    let m = net(&[64, 128, 48, 32], 6);
+    let batch = 1000;
     let x = inputs(batch * 64, 7);
     let dout = inputs(batch * 32, 8);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     let run = |par: Parallelism| {
         let mut ws = m.workspace(batch);
         let y = m.forward(&x, batch, &mut ws, par).to_vec();
         let mut g = vec![0.0f32; m.params().len()];
-        m.backward(&x, batch, &mut ws, &dout, &mut g, None, par);
-        (y, g)
+        let mut dx = vec![0.0f32; x.len()];
+        m.backward(&x, batch, &mut ws, &dout, &mut g, Some(&mut dx), par);
+        (y, g, dx)
     };
-    let (ys, gs) = run(Parallelism::Seq);
+    let (ys, gs, dxs) = run(Parallelism::Seq);
     let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(u, v)| (u - v).abs() <= 1e-4 * (1.0 + u.abs()));
-    for par in [Parallelism::Rayon(2), Parallelism::FaerGemm(2)] {
-        let (yp, gp) = pool.install(|| run(par));
-        assert!(close(&ys, &yp), "{par:?} forward");
-        assert!(close(&gs, &gp), "{par:?} backward");
+    for threads in [2, 3] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        // row tasks against the whole-layer products on faer's GEMM: two independent codes
+        for par in [Parallelism::Rayon(threads), Parallelism::FaerGemm(threads)] {
+            let (yp, gp, dxp) = pool.install(|| run(par));
+            assert!(close(&ys, &yp), "{par:?} forward");
+            assert!(close(&gs, &gp), "{par:?} parameter gradients");
+            assert!(close(&dxs, &dxp), "{par:?} input gradients");
+        }
+        // the row tasks give the same numbers run after run
+        let a = pool.install(|| run(Parallelism::Rayon(threads)));
+        let b = pool.install(|| run(Parallelism::Rayon(threads)));
+        assert!(a == b, "deterministic for a given thread count");
     }
-    // the block split is exactly the sequential product, run after run
-    let (ya, ga) = pool.install(|| run(Parallelism::Rayon(2)));
-    let (yb, gb) = pool.install(|| run(Parallelism::Rayon(2)));
-    assert!(ya == yb && ga == gb, "deterministic for a given thread count");
+}
+
+#[test]
+#[should_panic(expected = "batch differs from the forward pass")]
+fn backward_rejects_another_batch() {
+    let m = net(&[4, 8, 2], 1);
+    let mut ws = m.workspace(8);
+    m.forward(&inputs(32, 2), 8, &mut ws, Parallelism::Seq);
+    let mut g = vec![0.0f32; m.params().len()];
+    m.backward(
+        &inputs(16, 3),
+        4,
+        &mut ws,
+        &inputs(8, 4),
+        &mut g,
+        None,
+        Parallelism::Seq,
+    );
 }
 
 #[test]
