@@ -242,6 +242,15 @@ pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// Prints a line above the progress bar, or to stderr when the bar is hidden (no terminal).
+pub(crate) fn say(bar: &indicatif::ProgressBar, m: String) {
+    if bar.is_hidden() {
+        eprintln!("{m}")
+    } else {
+        bar.println(m)
+    }
+}
+
 fn git_revision() -> String {
     std::process::Command::new("git")
         .args(["rev-parse", "HEAD"])
@@ -432,13 +441,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
                 &out.join("manifest.json"),
                 serde_json::to_string_pretty(&manifest)?.as_bytes(),
             )?;
-            let say = |m: String| {
-                if bar.is_hidden() {
-                    eprintln!("{m}")
-                } else {
-                    bar.println(m)
-                }
-            };
+            let say = |m: String| crate::train::say(&bar, m);
             say(format!(
                 "iteration {}: mean return {:.3}, length {:.0}; world model loss {wm_loss:.5}, held-out R² of \
                  5-step gravity {r2_wm:.3}; Recon R² {r2_recon:.3}",
@@ -735,16 +738,15 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
     );
     let t0 = std::time::Instant::now();
     let bar = locowm_ppo::progress_bar(cfg.iterations, 0);
-    let say = |m: String| {
-        if bar.is_hidden() {
-            eprintln!("{m}")
-        } else {
-            bar.println(m)
-        }
-    };
-    let report = crate::train_wm::polish(&actor, &profile.env, &mut wm, &mut recon, &cfg, say, |i| {
-        bar.set_position(i)
-    })?;
+    let report = crate::train_wm::polish(
+        &actor,
+        &profile.env,
+        &mut wm,
+        &mut recon,
+        &cfg,
+        |m| say(&bar, m),
+        |i| bar.set_position(i),
+    )?;
     bar.finish();
     let dir = out.join("best.new");
     for d in [&dir, &out.join("best.old")] {

@@ -83,7 +83,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         &mut wm,
         &mut recon,
         &cfg,
-        |m| bar.println(m),
+        |m| crate::train::say(&bar, m),
         |i| bar.set_position(i),
     )?;
     bar.finish();
