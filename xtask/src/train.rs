@@ -47,17 +47,27 @@ pub(crate) struct WmConfig {
     pub(crate) epochs: usize,
     #[serde(default = "four")]
     pub(crate) minibatches: usize,
-    /// After the last iteration, train the selected policy's world model and Recon model this
-    /// many more rollouts on that frozen policy (0 = off, the paper; needs `[select]`;
-    /// docs/decisions.md, "World model polish").
+    /// After the last iteration, the selected policy's world model and Recon model train on
+    /// rollouts of that frozen policy, phase after phase (none = off, the paper; needs
+    /// `[select]`; docs/decisions.md, "World model polish inside Stage 1").
     #[serde(default)]
-    pub(crate) polish_iterations: u64,
-    /// Std of the Gaussian noise added to the frozen policy's mean action during the polish.
+    pub(crate) polish: Vec<PolishPhase>,
+}
+
+/// One `[[wm.polish]]` phase: `iterations` fresh rollouts of the frozen selected policy.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PolishPhase {
+    pub(crate) iterations: u64,
+    /// Std of the Gaussian noise added to the policy's mean action (0 = mean actions).
     #[serde(default = "polish_noise")]
-    pub(crate) polish_action_noise: f32,
-    /// Learning rate at the end of the polish, reached linearly from the model's own (1e-3).
-    #[serde(default = "polish_lr_end")]
-    pub(crate) polish_lr_end: f32,
+    pub(crate) action_noise: f32,
+    /// Learning rate at the phase's first rollout …
+    #[serde(default = "polish_lr")]
+    pub(crate) lr_start: f32,
+    /// … and at its last, linearly in between.
+    #[serde(default = "polish_lr")]
+    pub(crate) lr_end: f32,
 }
 
 impl Default for WmConfig {
@@ -67,9 +77,7 @@ impl Default for WmConfig {
             replay: 1,
             epochs: 5,
             minibatches: 4,
-            polish_iterations: 0,
-            polish_action_noise: polish_noise(),
-            polish_lr_end: polish_lr_end(),
+            polish: Vec::new(),
         }
     }
 }
@@ -77,7 +85,7 @@ impl Default for WmConfig {
 fn polish_noise() -> f32 {
     0.1
 }
-fn polish_lr_end() -> f32 {
+fn polish_lr() -> f32 {
     1e-3
 }
 
@@ -153,20 +161,22 @@ pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
     if p.run.num_envs * p.ppo.steps_per_env < w.minibatches {
         bail!("{origin}: wm.minibatches exceeds the rollout size");
     }
-    if !(w.polish_action_noise.is_finite() && (0.0..=2.0).contains(&w.polish_action_noise)) {
-        bail!(
-            "{origin}: wm.polish_action_noise must be in [0, 2], got {}",
-            w.polish_action_noise
-        );
+    for (k, ph) in w.polish.iter().enumerate() {
+        let f = |name: &str| format!("{origin}: wm.polish[{k}].{name}");
+        if ph.iterations == 0 {
+            bail!("{} must be at least 1", f("iterations"));
+        }
+        if !(ph.action_noise.is_finite() && (0.0..=2.0).contains(&ph.action_noise)) {
+            bail!("{} must be in [0, 2], got {}", f("action_noise"), ph.action_noise);
+        }
+        for (name, v) in [("lr_start", ph.lr_start), ("lr_end", ph.lr_end)] {
+            if !(v.is_finite() && v > 0.0 && v <= 1e-2) {
+                bail!("{} must be in (0, 0.01], got {v}", f(name));
+            }
+        }
     }
-    if !(w.polish_lr_end.is_finite() && w.polish_lr_end > 0.0 && w.polish_lr_end <= 1e-2) {
-        bail!(
-            "{origin}: wm.polish_lr_end must be in (0, 0.01], got {}",
-            w.polish_lr_end
-        );
-    }
-    if w.polish_iterations > 0 && p.select.speeds.is_empty() {
-        bail!("{origin}: wm.polish_iterations needs [select]: the polish trains the selected policy's models");
+    if !w.polish.is_empty() && p.select.speeds.is_empty() {
+        bail!("{origin}: wm.polish needs [select]: the polish trains the selected policy's models");
     }
     let sel = &p.select;
     if let Some(v) = sel
@@ -467,7 +477,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
     }
     bar.finish();
-    if profile.wm.polish_iterations > 0 {
+    if !profile.wm.polish.is_empty() {
         polish_best(&out, &profile, wcfg.balance.then(|| stats.weights()))?;
     }
     eprintln!(
@@ -686,8 +696,8 @@ fn swap_in_best(out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The world-model polish of `out/best/` (`[wm] polish_iterations`): the selected policy's
-/// models trained further on rollouts of that frozen policy, written to `best.new/` and
+/// The world-model polish of `out/best/` (`[[wm.polish]]`): the selected policy's models
+/// trained further on rollouts of that frozen policy, phase after phase, written to `best.new/` and
 /// swapped in, then measured by `eval-wm` on held-out rollouts. A `best/` whose manifest
 /// already records a polish is left as it is, so `--resume` after the phase does nothing
 /// more; a polish interrupted before its swap starts again from the unpolished `best/`.
@@ -702,7 +712,7 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
         return Ok(());
     }
     let text = std::fs::read_to_string(&manifest_path)
-        .with_context(|| format!("wm.polish_iterations: reading {}", manifest_path.display()))?;
+        .with_context(|| format!("wm.polish: reading {}", manifest_path.display()))?;
     let mut manifest: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{}: not JSON", manifest_path.display()))?;
     if manifest.get("world_model_polish").is_some() {
@@ -720,34 +730,43 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
         recon.component_weights = w;
     }
     let w = &profile.wm;
-    let cfg = crate::train_wm::PolishConfig {
-        iterations: w.polish_iterations,
-        envs: profile.run.num_envs,
-        steps: profile.ppo.steps_per_env,
-        noise: w.polish_action_noise,
-        seed: profile.run.seed ^ 0x9011_5400,
-        replay: w.replay,
-        epochs: w.epochs,
-        minibatches: w.minibatches,
-        lr_end: w.polish_lr_end,
-        weights_from_first_rollout: false,
-    };
-    eprintln!(
-        "world-model polish: {} rollouts of the selected policy (iteration {}), action noise {}",
-        cfg.iterations, manifest["iteration"], cfg.noise
-    );
     let t0 = std::time::Instant::now();
-    let bar = locowm_ppo::progress_bar(cfg.iterations, 0);
-    let report = crate::train_wm::polish(
-        &actor,
-        &profile.env,
-        &mut wm,
-        &mut recon,
-        &cfg,
-        |m| say(&bar, m),
-        |i| bar.set_position(i),
-    )?;
-    bar.finish();
+    let mut phases = Vec::new();
+    for (k, ph) in w.polish.iter().enumerate() {
+        let cfg = crate::train_wm::PolishConfig {
+            iterations: ph.iterations,
+            envs: profile.run.num_envs,
+            steps: profile.ppo.steps_per_env,
+            noise: ph.action_noise,
+            seed: profile.run.seed ^ 0x9011_5400 ^ k as u64,
+            replay: w.replay,
+            epochs: w.epochs,
+            minibatches: w.minibatches,
+            lr_start: ph.lr_start,
+            lr_end: ph.lr_end,
+            weights_from_first_rollout: false,
+        };
+        eprintln!(
+            "world-model polish, phase {}/{}: {} rollouts of the selected policy (iteration {}), action noise {}",
+            k + 1,
+            w.polish.len(),
+            cfg.iterations,
+            manifest["iteration"],
+            cfg.noise
+        );
+        let bar = locowm_ppo::progress_bar(cfg.iterations, 0);
+        let report = crate::train_wm::polish(
+            &actor,
+            &profile.env,
+            &mut wm,
+            &mut recon,
+            &cfg,
+            |m| say(&bar, m),
+            |i| bar.set_position(i),
+        )?;
+        bar.finish();
+        phases.push(cfg.describe(&wm, &report));
+    }
     let dir = out.join("best.new");
     for d in [&dir, &out.join("best.old")] {
         if d.exists() {
@@ -760,9 +779,7 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
     }
     wm.save(&dir.join("world_model.safetensors"))?;
     recon.save(&dir.join("recon_model.safetensors"))?;
-    let mut desc = cfg.describe(&wm, &report);
-    desc["wall_s"] = t0.elapsed().as_secs_f32().into();
-    manifest["world_model_polish"] = desc;
+    manifest["world_model_polish"] = serde_json::json!({"phases": phases, "wall_s": t0.elapsed().as_secs_f32()});
     manifest["sha256"] = sha256_files(&dir, &STAGE1_FILES)?.into();
     atomic_write(
         &dir.join("manifest.json"),
@@ -901,11 +918,11 @@ mod tests {
         // the world-model polish ran on best/ and was measured
         let m: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("best/manifest.json")).unwrap()).unwrap();
-        assert_eq!(m["world_model_polish"]["iterations"], 3, "{m}");
-        assert!(
-            m["world_model_polish"]["held_out_r2_last50"]["wm_gravity_h5"].is_number(),
-            "{m}"
-        );
+        let phases = &m["world_model_polish"]["phases"];
+        assert_eq!(phases[0]["iterations"], 3, "{m}");
+        assert_eq!(phases[1]["iterations"], 2, "{m}");
+        assert_eq!(phases[1]["action_noise"], 0.0, "{m}");
+        assert!(phases[1]["held_out_r2_last50"]["wm_gravity_h5"].is_number(), "{m}");
         assert!(dir.join("best/wm_eval.json").exists());
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -1012,14 +1029,22 @@ mod tests {
         check("[wm]\nbalanced = true\n", "balanced");
         check("[select]\nspeeds = [1.0, 0.0]\n", "select.speeds");
         check("[select]\nspeeds = [1.0]\ntrials = 0\n", "select.trials");
-        check("[wm]\npolish_iterations = 5\n", "wm.polish_iterations needs [select]");
-        check("[wm]\npolish_action_noise = -0.1\n", "wm.polish_action_noise");
-        check("[wm]\npolish_lr_end = 0.0\n", "wm.polish_lr_end");
+        check("[[wm.polish]]\niterations = 5\n", "wm.polish needs [select]");
+        check("[[wm.polish]]\niterations = 0\n", "wm.polish[0].iterations");
+        check(
+            "[[wm.polish]]\niterations = 5\naction_noise = -0.1\n",
+            "wm.polish[0].action_noise",
+        );
+        check(
+            "[[wm.polish]]\niterations = 5\n[[wm.polish]]\niterations = 5\nlr_end = 0.0\n",
+            "wm.polish[1].lr_end",
+        );
+        check("[[wm.polish]]\niterations = 5\nnoise = 0.1\n", "noise");
         let p = dir.join("ok.toml");
         std::fs::write(&p, format!("{base}[wm]\nbalance = true\nreplay = 4\n")).unwrap();
         let prof = load_profile(&p).unwrap();
         assert!(prof.wm.balance && prof.wm.replay == 4 && prof.wm.epochs == 5 && prof.select.speeds.is_empty());
-        assert!(prof.wm.polish_iterations == 0 && prof.wm.polish_lr_end == 1e-3);
+        assert!(prof.wm.polish.is_empty());
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

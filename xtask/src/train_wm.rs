@@ -6,7 +6,7 @@
 //! policy that is still learning; this phase trains it on the distribution it will be used on
 //! (docs/decisions.md, "World model polish"). Writes a new checkpoint directory: the actor and
 //! config copied, both models updated, a sha256 manifest. `train-stage1` runs the same phase
-//! on its selected policy when the profile sets `wm.polish_iterations`.
+//! on its selected policy when the profile has `[[wm.polish]]` phases.
 
 use std::path::PathBuf;
 
@@ -73,6 +73,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         replay,
         epochs,
         minibatches,
+        lr_start: wm.learning_rate,
         lr_end: lr_end.unwrap_or(wm.learning_rate),
         weights_from_first_rollout: balance && !dir.join("wm_balance.json").exists(),
     };
@@ -120,7 +121,8 @@ pub(crate) struct PolishConfig {
     pub(crate) replay: usize,
     pub(crate) epochs: usize,
     pub(crate) minibatches: usize,
-    /// Learning rate at the last rollout, reached linearly from the models' own.
+    /// Learning rate at the first rollout and at the last, linearly in between.
+    pub(crate) lr_start: f32,
     pub(crate) lr_end: f32,
     /// Set both models' component weights to 1 / variance of the first polish rollout.
     pub(crate) weights_from_first_rollout: bool,
@@ -136,7 +138,7 @@ impl PolishConfig {
     pub(crate) fn describe(&self, wm: &WorldModelTrainer, r: &PolishReport) -> serde_json::Value {
         serde_json::json!({"iterations": self.iterations, "envs": self.envs, "steps_per_env": self.steps,
             "action_noise": self.noise, "seed": self.seed, "replay": self.replay, "epochs": self.epochs,
-            "minibatches": self.minibatches, "lr_end": self.lr_end,
+            "minibatches": self.minibatches, "lr_start": self.lr_start, "lr_end": self.lr_end,
             "component_weights": wm.component_weights.to_vec(),
             "held_out_r2_last50": {"wm_gravity_h5": r.wm_gravity_h5, "recon_gravity": r.recon_gravity}})
     }
@@ -144,7 +146,7 @@ impl PolishConfig {
 
 /// Trains `wm` and `recon` on `cfg.iterations` fresh rollouts of the frozen `actor` (mean
 /// action + noise) in `env_cfg`'s environment, `cfg.replay` rollouts at a time, with the
-/// learning rate going linearly from the models' own to `cfg.lr_end`. The models only read
+/// learning rate going linearly from `cfg.lr_start` to `cfg.lr_end`. The models only read
 /// stored numbers, so the actor is untouched.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn polish(
@@ -168,7 +170,6 @@ pub(crate) fn polish(
     let mut replay = crate::train::Replay::new(cfg.replay, n, h);
     let mut ws = actor.workspace(envs);
     let mut rng = Rng::seed_from_u64(seed ^ 0xA11CE);
-    let (lr0, lr0_recon) = (wm.learning_rate, recon.learning_rate);
     let (mut r2_wm, mut r2_recon) = (Vec::new(), Vec::new());
     for it in 0..cfg.iterations {
         for t in 0..steps {
@@ -206,8 +207,8 @@ pub(crate) fn polish(
         } else {
             1.0
         };
-        wm.learning_rate = lr0 + (cfg.lr_end - lr0) * frac;
-        recon.learning_rate = lr0_recon + (cfg.lr_end - lr0_recon) * frac;
+        wm.learning_rate = cfg.lr_start + (cfg.lr_end - cfg.lr_start) * frac;
+        recon.learning_rate = wm.learning_rate;
         let m = replay.len();
         let (o, a) = (&replay.obs[..m * od], &replay.actions[..m * ad]);
         let mut wrng = Rng::seed_from_u64(mix_seed(seed ^ 0x78, it));
