@@ -203,6 +203,17 @@ pub(crate) struct Stage1 {
 
 pub(crate) fn load_stage1(dir: &Path) -> Result<Stage1> {
     let profile = load_profile(&dir.join("config.toml"))?;
+    let (actor, world_model, recon) = load_stage1_models(dir)?;
+    Ok(Stage1 {
+        profile,
+        actor,
+        world_model,
+        recon,
+    })
+}
+
+/// The base policy and the two substate models of a Stage-1 directory, width-checked.
+fn load_stage1_models(dir: &Path) -> Result<(locowm_nn::Mlp, WorldModelTrainer, WorldModelTrainer)> {
     let actor = locowm_nn::Mlp::load(&dir.join("actor.safetensors"))?;
     let (od, ad) = (locowm_sim::POLICY_OBS, locowm_sim::ACTIONS);
     if actor.input_dim() != od || actor.output_dim() != ad {
@@ -220,12 +231,7 @@ pub(crate) fn load_stage1(dir: &Path) -> Result<Stage1> {
     }
     let recon = models.pop().expect("two models");
     let world_model = models.pop().expect("two models");
-    Ok(Stage1 {
-        profile,
-        actor,
-        world_model,
-        recon,
-    })
+    Ok((actor, world_model, recon))
 }
 
 /// The files of a Stage-1 checkpoint directory that a manifest lists (the resume state aside).
@@ -719,12 +725,9 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
         eprintln!("{} already holds the polished world model", best.display());
         return Ok(());
     }
-    let Stage1 {
-        actor,
-        world_model: mut wm,
-        mut recon,
-        ..
-    } = load_stage1(&best)?;
+    // best/ may hold the profile as it was when it was exported; the polished set carries the
+    // run's profile (with the phases that produced it)
+    let (actor, mut wm, mut recon) = load_stage1_models(&best)?;
     if let Some(w) = weights {
         wm.component_weights = w;
         recon.component_weights = w;
@@ -774,9 +777,11 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
         }
     }
     std::fs::create_dir_all(&dir)?;
-    for f in ["config.toml", "actor.safetensors"] {
-        atomic_write(&dir.join(f), &std::fs::read(best.join(f))?)?;
-    }
+    atomic_write(&dir.join("config.toml"), toml::to_string(profile)?.as_bytes())?;
+    atomic_write(
+        &dir.join("actor.safetensors"),
+        &std::fs::read(best.join("actor.safetensors"))?,
+    )?;
     wm.save(&dir.join("world_model.safetensors"))?;
     recon.save(&dir.join("recon_model.safetensors"))?;
     manifest["world_model_polish"] = serde_json::json!({"phases": phases, "wall_s": t0.elapsed().as_secs_f32()});
