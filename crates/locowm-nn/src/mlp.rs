@@ -302,7 +302,7 @@ impl Mlp {
         let per = batch.div_ceil(tasks).max(1);
         ws.rows_layout = Some((batch, per));
         let (id, od) = (self.input_dim(), self.output_dim());
-        let hw = ws.hidden.len() / ws.capacity;
+        let hw = self.hidden_offset(self.num_layers() - 1, 1);
         let last = ws.acts.len() - 1;
         let out = &mut ws.acts[last][..batch * od];
         let hidden = &mut ws.hidden[..batch * hw];
@@ -364,7 +364,7 @@ impl Mlp {
         let widest = *self.sizes.iter().max().unwrap();
         let np = self.params.len();
         let (id, od) = (self.input_dim(), self.output_dim());
-        let hw = ws.hidden.len() / ws.capacity;
+        let hw = self.hidden_offset(self.num_layers() - 1, 1);
         let MlpWorkspace {
             hidden,
             grad_a,

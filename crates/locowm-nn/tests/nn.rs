@@ -279,3 +279,13 @@ fn torch_sequential_loads_our_file() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn empty_batch_in_an_empty_workspace() {
+    let m = net(&[4, 8, 2], 1);
+    let mut ws = m.workspace(0);
+    assert!(m.forward(&[], 0, &mut ws, Parallelism::Seq).is_empty());
+    let mut g = vec![1.0f32; m.params().len()];
+    m.backward(&[], 0, &mut ws, &[], &mut g, None, Parallelism::Seq);
+    assert!(g.iter().all(|v| *v == 0.0), "no rows, no gradient");
+}
