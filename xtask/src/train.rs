@@ -68,6 +68,26 @@ pub(crate) struct PolishPhase {
     /// … and at its last, linearly in between.
     #[serde(default = "polish_lr")]
     pub(crate) lr_end: f32,
+    /// Rollouts kept as the training set in this phase (default: `wm.replay`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) replay: Option<usize>,
+    /// Epochs over the training set per rollout in this phase (default: `wm.epochs`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) epochs: Option<usize>,
+    /// Minibatches per epoch in this phase (default: `wm.minibatches`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) minibatches: Option<usize>,
+}
+
+impl PolishPhase {
+    /// (replay, epochs, minibatches) of this phase, the `[wm]` values where it sets none.
+    pub(crate) fn schedule(&self, w: &WmConfig) -> (usize, usize, usize) {
+        (
+            self.replay.unwrap_or(w.replay),
+            self.epochs.unwrap_or(w.epochs),
+            self.minibatches.unwrap_or(w.minibatches),
+        )
+    }
 }
 
 impl Default for WmConfig {
@@ -173,6 +193,20 @@ pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
             if !(v.is_finite() && v > 0.0 && v <= 1e-2) {
                 bail!("{} must be in (0, 0.01], got {v}", f(name));
             }
+        }
+        let (replay, epochs, minibatches) = ph.schedule(w);
+        if !(1..=64).contains(&replay) {
+            bail!("{} must be 1..=64 rollouts, got {replay}", f("replay"));
+        }
+        if epochs == 0 {
+            bail!("{} must be at least 1", f("epochs"));
+        }
+        if minibatches == 0 || p.run.num_envs * p.ppo.steps_per_env < minibatches {
+            bail!(
+                "{} must be 1..={} (the rollout size), got {minibatches}",
+                f("minibatches"),
+                p.run.num_envs * p.ppo.steps_per_env
+            );
         }
     }
     if !w.polish.is_empty() && p.select.speeds.is_empty() {
@@ -743,15 +777,16 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
     let t0 = std::time::Instant::now();
     let mut phases = Vec::new();
     for (k, ph) in w.polish.iter().enumerate() {
+        let (replay, epochs, minibatches) = ph.schedule(w);
         let cfg = crate::train_wm::PolishConfig {
             iterations: ph.iterations,
             envs: profile.run.num_envs,
             steps: profile.ppo.steps_per_env,
             noise: ph.action_noise,
             seed: profile.run.seed ^ 0x9011_5400 ^ k as u64,
-            replay: w.replay,
-            epochs: w.epochs,
-            minibatches: w.minibatches,
+            replay,
+            epochs,
+            minibatches,
             lr_start: ph.lr_start,
             lr_end: ph.lr_end,
             weights_from_first_rollout: false,
@@ -1052,6 +1087,12 @@ mod tests {
             "wm.polish[1].lr_end",
         );
         check("[[wm.polish]]\niterations = 5\nnoise = 0.1\n", "noise");
+        check("[[wm.polish]]\niterations = 5\nreplay = 65\n", "wm.polish[0].replay");
+        check("[[wm.polish]]\niterations = 5\nepochs = 0\n", "wm.polish[0].epochs");
+        check(
+            "[[wm.polish]]\niterations = 5\nminibatches = 0\n",
+            "wm.polish[0].minibatches",
+        );
         let p = dir.join("ok.toml");
         std::fs::write(&p, format!("{base}[wm]\nbalance = true\nreplay = 4\n")).unwrap();
         let prof = load_profile(&p).unwrap();
