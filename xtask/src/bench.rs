@@ -64,57 +64,59 @@ fn random(n: usize, rng: &mut Rng) -> Vec<f32> {
 }
 
 fn bench_nn(as_json: bool, torch: Option<String>, rounds: usize) -> Result<()> {
-    // Rounds alternate ours and the peer so that both see the same drift of this noisy
-    // machine; each figure is the median over rounds, and each ratio the median of the
-    // per-round ratios (ours over the peer measured right after it).
-    let mut ours: Vec<Vec<Value>> = Vec::new();
-    let mut peers: Vec<Value> = Vec::new();
-    for _ in 0..rounds {
-        ours.push(nn_cases()?);
-        if let Some(python) = &torch {
-            peers.push(torch_cases(python)?);
-        }
-    }
-    let mut cases = ours[0].clone();
-    for (k, c) in cases.iter_mut().enumerate() {
-        let v: Vec<f64> = ours.iter().map(|r| r[k]["samples_per_s"].as_f64().unwrap()).collect();
-        c["samples_per_s"] = json!(median(v.clone()));
-        c["rounds"] = json!(rounds);
-        if c.get("latency_us").is_some() {
-            c["latency_us"] = json!(1e6 / median(v.clone()));
-        }
-        let mut t = Vec::new();
-        let mut ratio = Vec::new();
-        for (r, peer) in peers.iter().enumerate() {
-            let hit = peer["cases"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .find(|p| p["name"] == c["name"] && p["threads"] == c["threads"]);
-            if let Some(x) = hit.and_then(|p| p["samples_per_s"].as_f64()) {
-                t.push(x);
-                ratio.push(v[r] / x);
+    // Paired measurement: in every round each case is timed on our side and on the peer's
+    // right after one another (which goes first alternates by round), so both see the same
+    // state of this noisy machine; each figure is the median over rounds, and each ratio
+    // the median of the per-round ratios.
+    let mut cases = nn_cases()?;
+    let mut peer = torch.as_deref().map(TorchPeer::start).transpose()?;
+    let mut ours: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+    let mut theirs: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+    for round in 0..rounds {
+        for (k, c) in cases.iter_mut().enumerate() {
+            let p = peer.as_mut().filter(|_| c.peer);
+            match p {
+                Some(p) if round % 2 == 1 => {
+                    theirs[k].push(p.measure(&c.name, c.threads)?);
+                    ours[k].push((c.run)());
+                }
+                Some(p) => {
+                    ours[k].push((c.run)());
+                    theirs[k].push(p.measure(&c.name, c.threads)?);
+                }
+                None => ours[k].push((c.run)()),
             }
         }
-        if !t.is_empty() {
-            c["torch_samples_per_s"] = json!(median(t));
-            c["ratio_vs_torch"] = json!(median(ratio));
-        }
     }
-    let mut out = json!({"bench": "nn", "cases": cases, "rounds": rounds});
-    if let Some(p) = peers.first() {
-        out["torch_version"] = p["torch"].clone();
+    let mut out_cases = Vec::new();
+    for (k, c) in cases.iter().enumerate() {
+        let v = median(ours[k].clone());
+        let mut j = json!({"name": c.name, "threads": c.threads, "samples_per_s": v, "rounds": rounds});
+        if c.latency {
+            j["latency_us"] = json!(1e6 / v);
+        }
+        if !theirs[k].is_empty() {
+            let ratio = ours[k].iter().zip(&theirs[k]).map(|(a, b)| a / b).collect();
+            j["torch_samples_per_s"] = json!(median(theirs[k].clone()));
+            j["ratio_vs_torch"] = json!(median(ratio));
+        }
+        out_cases.push(j);
+    }
+    let mut out = json!({"bench": "nn", "cases": out_cases, "rounds": rounds});
+    if let Some(p) = &peer {
+        out["torch_version"] = json!(p.version);
+        out["method"] = json!("paired: each case ours and torch back to back, order alternating by round");
     }
     if as_json {
         println!("{out}");
     } else {
         println!(
-            "{:<22} {:>7} {:>14} {:>14} {:>7}",
+            "{:<28} {:>7} {:>14} {:>14} {:>7}",
             "case", "threads", "samples/s", "torch", "ratio"
         );
         for c in out["cases"].as_array().unwrap() {
             println!(
-                "{:<22} {:>7} {:>14.0} {:>14} {:>7}",
+                "{:<28} {:>7} {:>14.0} {:>14} {:>7}",
                 c["name"].as_str().unwrap(),
                 c["threads"],
                 c["samples_per_s"].as_f64().unwrap(),
@@ -130,77 +132,175 @@ fn bench_nn(as_json: bool, torch: Option<String>, rounds: usize) -> Result<()> {
     Ok(())
 }
 
-/// One pass over every case of our networks.
-fn nn_cases() -> Result<Vec<Value>> {
+/// One benchmark case of our networks: `run` times it once (median samples/s of its repeats).
+struct NnCase {
+    name: String,
+    threads: usize,
+    /// The torch peer has this case.
+    peer: bool,
+    /// Batch-1 latency case.
+    latency: bool,
+    run: Box<dyn FnMut() -> f64>,
+}
+
+/// Every case, each with its own network, data and thread pool, built once.
+fn nn_cases() -> Result<Vec<NnCase>> {
     let nets = [
-        ("actor", vec![262, 512, 256, 128, 16]),
+        ("actor", vec![262usize, 512, 256, 128, 16]),
         ("critic", vec![488, 512, 256, 128, 1]),
     ];
     let mut cases = Vec::new();
+    let mut rng = Rng::seed_from_u64(0);
     for threads in [1usize, 2] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+        let pool = std::sync::Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build()?);
         let par = if threads == 1 {
             Parallelism::Seq
         } else {
             Parallelism::Rayon(threads)
         };
-        pool.install(|| {
-            let mut rng = Rng::seed_from_u64(0);
-            for (name, sizes) in &nets {
-                let mut m = Mlp::new(&MlpConfig::new(sizes), &mut rng);
-                let x = random(1024 * sizes[0], &mut rng);
-                let mut ws = m.workspace(6144);
-                let r = rate(1024, 15, || {
-                    m.forward(&x, 1024, &mut ws, par);
-                });
-                cases.push(json!({"name": format!("{name}_forward_b1024"), "threads": threads, "samples_per_s": r}));
+        for (name, sizes) in &nets {
+            let case = |kind: &str, peer: bool, latency: bool, run: Box<dyn FnMut() -> f64>| NnCase {
+                name: format!("{name}_{kind}"),
+                threads,
+                peer,
+                latency,
+                run,
+            };
+            let m = std::sync::Arc::new(Mlp::new(&MlpConfig::new(sizes), &mut rng));
+            let x = random(1024 * sizes[0], &mut rng);
+            let (mut ws, p, mm) = (m.workspace(1024), pool.clone(), m.clone());
+            cases.push(case(
+                "forward_b1024",
+                true,
+                false,
+                Box::new(move || {
+                    p.install(|| {
+                        rate(1024, 15, || {
+                            mm.forward(&x, 1024, &mut ws, par);
+                        })
+                    })
+                }),
+            ));
+            let modes: &[(&str, Parallelism, bool)] = if threads > 1 {
+                // the same step with faer's own parallel GEMM for every product
+                &[
+                    ("train_b6144", par, true),
+                    ("train_b6144_faergemm", Parallelism::FaerGemm(threads), false),
+                ]
+            } else {
+                &[("train_b6144", par, true)]
+            };
+            for &(kind, pm, peer) in modes {
                 let xb = random(6144 * sizes[0], &mut rng);
                 let g = random(6144 * sizes.last().unwrap(), &mut rng);
-                let mut grads = vec![0.0f32; m.params().len()];
-                let mut opt = Adam::new(m.params().len());
-                let r = rate(6144, 9, || {
-                    m.forward(&xb, 6144, &mut ws, par);
-                    m.backward(&xb, 6144, &mut ws, &g, &mut grads, None, par);
-                    opt.step(m.params_mut(), &grads, 1e-3);
-                });
-                cases.push(json!({"name": format!("{name}_train_b6144"), "threads": threads, "samples_per_s": r}));
-                if threads > 1 {
-                    // the same step with faer's own parallel GEMM for every product
-                    let p = Parallelism::FaerGemm(threads);
-                    let r = rate(6144, 9, || {
-                        m.forward(&xb, 6144, &mut ws, p);
-                        m.backward(&xb, 6144, &mut ws, &g, &mut grads, None, p);
-                        opt.step(m.params_mut(), &grads, 1e-3);
-                    });
-                    cases.push(json!({"name": format!("{name}_train_b6144_faergemm"), "threads": threads, "samples_per_s": r}));
-                }
-                if threads == 1 {
-                    let x1 = random(sizes[0], &mut rng);
-                    let mut ws1 = m.workspace(1);
-                    let r = rate(100, 15, || {
-                        for _ in 0..100 {
-                            std::hint::black_box(m.forward_one(&x1, &mut ws1));
-                        }
-                    });
-                    cases.push(json!({"name": format!("{name}_forward_b1"), "threads": 1, "samples_per_s": r, "latency_us": 1e6 / r}));
-                }
+                let (mut mm, m) = (Mlp::clone(&m), m.clone());
+                let (mut ws, p) = (mm.workspace(6144), pool.clone());
+                let mut grads = vec![0.0f32; mm.params().len()];
+                cases.push(case(
+                    kind,
+                    peer,
+                    false,
+                    Box::new(move || {
+                        // every measurement starts from the same weights and a fresh Adam, as
+                        // the peer does: steps on drifted weights run into other arithmetic
+                        // (saturated ELUs, subnormal gradients), so the rounds would differ
+                        mm.params_mut().copy_from_slice(m.params());
+                        let mut opt = Adam::new(mm.params().len());
+                        p.install(|| {
+                            rate(6144, 9, || {
+                                mm.forward(&xb, 6144, &mut ws, pm);
+                                mm.backward(&xb, 6144, &mut ws, &g, &mut grads, None, pm);
+                                opt.step(mm.params_mut(), &grads, 1e-3);
+                            })
+                        })
+                    }),
+                ));
             }
-        });
+            if threads == 1 {
+                let x1 = random(sizes[0], &mut rng);
+                let (mut ws1, p, mm) = (m.workspace(1), pool.clone(), m.clone());
+                cases.push(case(
+                    "forward_b1",
+                    true,
+                    true,
+                    Box::new(move || {
+                        p.install(|| {
+                            rate(100, 15, || {
+                                for _ in 0..100 {
+                                    std::hint::black_box(mm.forward_one(&x1, &mut ws1));
+                                }
+                            })
+                        })
+                    }),
+                ));
+            }
+        }
     }
     Ok(cases)
 }
 
-/// One run of the PyTorch peer script.
-fn torch_cases(python: &str) -> Result<Value> {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/torch_mlp.py");
-    let o = std::process::Command::new(python)
-        .arg(script)
-        .output()
-        .with_context(|| format!("running {python}"))?;
-    if !o.status.success() {
-        bail!("torch peer failed: {}", String::from_utf8_lossy(&o.stderr));
+/// The PyTorch peer script in its paired mode (`bench/torch_mlp.py --serve`): one case per
+/// request, the networks built once.
+struct TorchPeer {
+    child: std::process::Child,
+    stdin: std::process::ChildStdin,
+    stdout: std::io::BufReader<std::process::ChildStdout>,
+    version: String,
+}
+
+impl TorchPeer {
+    fn start(python: &str) -> Result<Self> {
+        use std::process::{Command, Stdio};
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/torch_mlp.py");
+        let mut child = Command::new(python)
+            .arg(script)
+            .arg("--serve")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .with_context(|| format!("--torch {python}: starting the peer {script}"))?;
+        let stdin = child.stdin.take().context("torch peer stdin")?;
+        let stdout = std::io::BufReader::new(child.stdout.take().context("torch peer stdout")?);
+        let mut peer = Self {
+            child,
+            stdin,
+            stdout,
+            version: String::new(),
+        };
+        let hello = peer.reply()?;
+        peer.version = hello["torch"]
+            .as_str()
+            .context("torch peer: first line has no \"torch\" version")?
+            .to_string();
+        Ok(peer)
     }
-    serde_json::from_slice(&o.stdout).context("torch peer output")
+
+    fn reply(&mut self) -> Result<Value> {
+        use std::io::BufRead;
+        let mut line = String::new();
+        if self.stdout.read_line(&mut line)? == 0 {
+            bail!("torch peer exited early (its error is above)");
+        }
+        serde_json::from_str(&line).with_context(|| format!("torch peer printed {line:?}"))
+    }
+
+    fn measure(&mut self, name: &str, threads: usize) -> Result<f64> {
+        use std::io::Write;
+        writeln!(self.stdin, "{name} {threads}")?;
+        self.stdin.flush()?;
+        let r = self.reply()?;
+        r["samples_per_s"]
+            .as_f64()
+            .with_context(|| format!("torch peer: no samples_per_s for {name} ({threads} threads): {r}"))
+    }
+}
+
+impl Drop for TorchPeer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {
@@ -292,4 +392,21 @@ fn bench_sim(as_json: bool, steps: usize) -> Result<()> {
     }
     println!("{}", json!({"bench": "sim", "cases": cases}));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_peer_that_cannot_start_or_answers_nonsense_is_an_error() {
+        let e = format!("{:#}", TorchPeer::start("/no/such/python").err().unwrap());
+        assert!(e.contains("--torch /no/such/python"), "{e}");
+        // `echo` prints its arguments, not the peer's JSON hello line
+        let e = format!("{:#}", TorchPeer::start("echo").err().unwrap());
+        assert!(e.contains("torch peer printed"), "{e}");
+        // `true` prints nothing and exits
+        let e = format!("{:#}", TorchPeer::start("true").err().unwrap());
+        assert!(e.contains("exited early"), "{e}");
+    }
 }

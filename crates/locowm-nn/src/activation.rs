@@ -3,8 +3,12 @@
 //! libm's scalar `expf` cannot be auto-vectorised and halves the forward speed of an ELU
 //! network, so [`exp_fast`] is a branch-free Cody–Waite range reduction plus a degree-6
 //! polynomial, written only with operations LLVM vectorises (mul, add, magic-number
-//! rounding, integer shifts). The loops run inside `pulp::Arch::dispatch`, which compiles
-//! them for the best instruction set the CPU offers (AVX-512, AVX2+FMA, or SSE2).
+//! rounding, integer shifts; no float-to-int cast, whose saturating semantics LLVM
+//! scalarises). The loops are the bodies of `pulp::WithSimd` implementations, which
+//! `pulp::Arch::dispatch` compiles for the best instruction set the CPU offers (AVX-512,
+//! AVX2+FMA, or SSE2). A closure passed to `dispatch` is not enough: its `FnOnce` shim was
+//! not inlined into the target-feature function, and the loop ran as 4-wide SSE with a
+//! scalar conversion per element (a fifth of a batch-1024 forward pass, by `perf`).
 
 /// `exp(x)` for `x` in `[-87.3, 88.3]` with relative error below 2e-7; inputs outside are
 /// clamped, so the result is always finite and positive.
@@ -25,7 +29,10 @@ pub fn exp_fast(x: f32) -> f32 {
     p = p * r + 1.666_666_5e-1;
     p = p * r + 0.5;
     let e = (p * r * r + r) + 1.0;
-    let bits = ((n as i32 + 127) as u32) << 23;
+    // 2^n from the rounding itself: `t`'s low mantissa bits hold n (t = 1.5·2^23 + n), and
+    // shifting n + 127 into the exponent field drops everything above them
+    let t = x * LOG2E + ROUND;
+    let bits = t.to_bits().wrapping_add(127) << 23;
     e * f32::from_bits(bits)
 }
 
@@ -39,39 +46,59 @@ pub fn elu(x: f32) -> f32 {
 /// Adds `bias` to every row of the row-major `rows × bias.len()` matrix `y`, then applies
 /// ELU in place when `activate` is set.
 pub fn bias_act_rows(y: &mut [f32], bias: &[f32], activate: bool) {
-    let cols = bias.len();
-    debug_assert_eq!(y.len() % cols.max(1), 0);
-    pulp::Arch::new().dispatch(
-        #[inline(always)]
-        || {
-            for row in y.chunks_exact_mut(cols) {
-                if activate {
-                    for (v, b) in row.iter_mut().zip(bias) {
-                        *v = elu(*v + *b);
-                    }
-                } else {
-                    for (v, b) in row.iter_mut().zip(bias) {
-                        *v += *b;
-                    }
+    debug_assert_eq!(y.len() % bias.len().max(1), 0);
+    pulp::Arch::new().dispatch(BiasAct { y, bias, activate });
+}
+
+struct BiasAct<'a> {
+    y: &'a mut [f32],
+    bias: &'a [f32],
+    activate: bool,
+}
+
+impl pulp::WithSimd for BiasAct<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let Self { y, bias, activate } = self;
+        if bias.is_empty() {
+            return;
+        }
+        for row in y.chunks_exact_mut(bias.len()) {
+            if activate {
+                for (v, b) in row.iter_mut().zip(bias) {
+                    *v = elu(*v + *b);
+                }
+            } else {
+                for (v, b) in row.iter_mut().zip(bias) {
+                    *v += *b;
                 }
             }
-        },
-    );
+        }
+    }
 }
 
 /// Multiplies the upstream gradient `g` in place by ELU's derivative, written in terms of
 /// the layer's *output* `a = elu(z)`: `1` where `a > 0`, `a + 1 = exp(z)` elsewhere.
 pub fn elu_backward_from_output(g: &mut [f32], a: &[f32]) {
     debug_assert_eq!(g.len(), a.len());
-    pulp::Arch::new().dispatch(
-        #[inline(always)]
-        || {
-            for (g, a) in g.iter_mut().zip(a) {
-                let d = if *a > 0.0 { 1.0 } else { *a + 1.0 };
-                *g *= d;
-            }
-        },
-    );
+    pulp::Arch::new().dispatch(EluBackward { g, a });
+}
+
+struct EluBackward<'a> {
+    g: &'a mut [f32],
+    a: &'a [f32],
+}
+
+impl pulp::WithSimd for EluBackward<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        for (g, a) in self.g.iter_mut().zip(self.a) {
+            let d = if *a > 0.0 { 1.0 } else { *a + 1.0 };
+            *g *= d;
+        }
+    }
 }
 
 #[cfg(test)]

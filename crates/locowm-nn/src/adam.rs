@@ -66,18 +66,55 @@ impl Adam {
         let bc2 = 1.0 - (b2 as f64).powi(self.t as i32);
         let step_size = (lr as f64 / bc1) as f32;
         let inv_sqrt_bc2 = (1.0 / bc2.sqrt()) as f32;
-        let (m, v) = (&mut self.m, &mut self.v);
-        Arch::new().dispatch(
-            #[inline(always)]
-            || {
-                for (((p, g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
-                    *m = b1 * *m + (1.0 - b1) * g;
-                    *v = b2 * *v + (1.0 - b2) * g * g;
-                    let denom = v.sqrt() * inv_sqrt_bc2 + eps;
-                    *p -= step_size * *m / denom;
-                }
-            },
-        );
+        Arch::new().dispatch(AdamKernel {
+            params,
+            grads,
+            m: &mut self.m,
+            v: &mut self.v,
+            b1,
+            b2,
+            eps,
+            step_size,
+            inv_sqrt_bc2,
+        });
+    }
+}
+
+/// The elementwise Adam update, compiled by `pulp` for the CPU's best instruction set (a
+/// `WithSimd` body, not a closure: see `activation.rs`).
+struct AdamKernel<'a> {
+    params: &'a mut [f32],
+    grads: &'a [f32],
+    m: &'a mut [f32],
+    v: &'a mut [f32],
+    b1: f32,
+    b2: f32,
+    eps: f32,
+    step_size: f32,
+    inv_sqrt_bc2: f32,
+}
+
+impl pulp::WithSimd for AdamKernel<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let Self {
+            params,
+            grads,
+            m,
+            v,
+            b1,
+            b2,
+            eps,
+            step_size,
+            inv_sqrt_bc2,
+        } = self;
+        for (((p, g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            let denom = v.sqrt() * inv_sqrt_bc2 + eps;
+            *p -= step_size * *m / denom;
+        }
     }
 }
 

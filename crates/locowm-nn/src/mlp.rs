@@ -84,9 +84,16 @@ pub struct MlpWorkspace {
     rows_layout: Option<(usize, usize)>,
 }
 
-/// Rows per sub-block of a row task: one sub-block's activations of a 512-wide layer
-/// (512 KiB) stay in cache from one layer to the next.
+/// Rows per sub-block of a row task in the backward pass: one sub-block's gradients of a
+/// 512-wide layer (512 KiB) stay in cache from one layer to the next. Measured paired in one
+/// process (2 threads, batch 6144, fwd+bwd): 128 rows the same, 1024 rows 5–10 % slower, a
+/// whole task (3072 rows, i.e. layer by layer within the task) 13–17 % slower.
 const SUB_ROWS: usize = 256;
+/// Rows per sub-block of a row task in the forward pass. Larger blocks pay the GEMM's
+/// packing of the weights less often: 1024 rows measured ≈ 4.5 % faster than 256 for a
+/// batch-1024 forward on one thread (paired in one process), and the same within ±1 % in
+/// a training step. The backward pass does not depend on it (`hidden` is laid out per task).
+const FWD_SUB_ROWS: usize = 1024;
 
 impl MlpWorkspace {
     /// The largest batch this workspace serves.
@@ -290,7 +297,7 @@ impl Mlp {
     }
 
     /// Row tasks: the batch is cut into one contiguous block of rows per thread, and each
-    /// task runs every layer on its rows, `SUB_ROWS` at a time, single-threaded. No barrier
+    /// task runs every layer on its rows, `FWD_SUB_ROWS` at a time, single-threaded. No barrier
     /// between layers, and a layer's output is read back while it is still in cache.
     fn forward_rows(&self, x: &[f32], batch: usize, ws: &mut MlpWorkspace, par: Parallelism) {
         let widest = *self.sizes.iter().max().unwrap();
@@ -323,8 +330,8 @@ impl Mlp {
     fn forward_task(&self, hid: &mut [f32], x: &[f32], out: &mut [f32]) {
         let last = self.num_layers() - 1;
         let rows = x.len() / self.input_dim();
-        for r0 in (0..rows).step_by(SUB_ROWS) {
-            let m = SUB_ROWS.min(rows - r0);
+        for r0 in (0..rows).step_by(FWD_SUB_ROWS) {
+            let m = FWD_SUB_ROWS.min(rows - r0);
             for l in 0..=last {
                 let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
                 let (w, b) = self.layer(l);
@@ -608,25 +615,42 @@ fn rows_times_wt(out: &mut [f32], input: &[f32], w: &[f32], fan_in: usize, fp: f
 /// `out = W·x + b` for a row-major `W` of shape `[out.len(), x.len()]`, with eight
 /// independent accumulators per row so LLVM can vectorise the dot products.
 fn matvec_bias(out: &mut [f32], w: &[f32], x: &[f32], b: &[f32]) {
-    let n = x.len();
-    pulp::Arch::new().dispatch(
-        #[inline(always)]
-        || {
-            for ((o, row), bias) in out.iter_mut().zip(w.chunks_exact(n)).zip(b) {
-                let mut acc = [0.0f32; 16];
-                let (rc, rr) = row.split_at(n - n % 16);
-                let (xc, xr) = x.split_at(n - n % 16);
-                for (r16, x16) in rc.chunks_exact(16).zip(xc.chunks_exact(16)) {
-                    for k in 0..16 {
-                        acc[k] += r16[k] * x16[k];
-                    }
+    pulp::Arch::new().dispatch(MatvecBias { out, w, x, b });
+}
+
+/// The body of [`matvec_bias`] as a `pulp::WithSimd` (compiled for the CPU's best
+/// instruction set; a closure was not inlined into the dispatch, see `activation.rs`).
+struct MatvecBias<'a> {
+    out: &'a mut [f32],
+    w: &'a [f32],
+    x: &'a [f32],
+    b: &'a [f32],
+}
+
+impl pulp::WithSimd for MatvecBias<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let Self { out, w, x, b } = self;
+        let n = x.len();
+        if n == 0 {
+            out.copy_from_slice(b);
+            return;
+        }
+        for ((o, row), bias) in out.iter_mut().zip(w.chunks_exact(n)).zip(b) {
+            let mut acc = [0.0f32; 16];
+            let (rc, rr) = row.split_at(n - n % 16);
+            let (xc, xr) = x.split_at(n - n % 16);
+            for (r16, x16) in rc.chunks_exact(16).zip(xc.chunks_exact(16)) {
+                for k in 0..16 {
+                    acc[k] += r16[k] * x16[k];
                 }
-                let mut s = 0.0f32;
-                for (r, xv) in rr.iter().zip(xr) {
-                    s += r * xv;
-                }
-                *o = acc.iter().sum::<f32>() + s + bias;
             }
-        },
-    );
+            let mut s = 0.0f32;
+            for (r, xv) in rr.iter().zip(xr) {
+                s += r * xv;
+            }
+            *o = acc.iter().sum::<f32>() + s + bias;
+        }
+    }
 }

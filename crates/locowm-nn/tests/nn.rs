@@ -77,9 +77,11 @@ fn batch_one_path_matches_batched_forward() {
 
 #[test]
 fn parallel_forward_and_backward_equal_sequential() {
-    // two hidden layers, a batch that is no multiple of the 256-row sub-block, input gradients
+    // two hidden layers, input gradients, and a batch that is no multiple of the backward's
+    // 256-row sub-block nor of the forward's 1024-row one (sequential: 1024 + 1024 + 252
+    // rows; 2 tasks: 1024 + 126 each; 3 tasks: 767 each)
     let m = net(&[64, 128, 48, 32], 6);
-    let batch = 1000;
+    let batch = 2300;
     let x = inputs(batch * 64, 7);
     let dout = inputs(batch * 32, 8);
     let run = |par: Parallelism| {
