@@ -6,6 +6,10 @@ use locowm_nn::{Mlp, MlpConfig, Rng, SeedableRng};
 
 #[test]
 fn forward_one_allocates_nothing() {
+    common::track_this_thread();
+    let probe = common::allocations();
+    drop(std::hint::black_box(Vec::<u8>::with_capacity(8)));
+    assert!(common::allocations() > probe, "the counter sees this thread");
     let m = Mlp::new(&MlpConfig::new(&[262, 512, 256, 128, 16]), &mut Rng::seed_from_u64(0));
     let mut ws = m.workspace(1);
     let x = vec![0.1f32; 262];

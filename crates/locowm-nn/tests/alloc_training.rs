@@ -13,7 +13,15 @@ fn training_passes_allocate_nothing_after_the_first() {
     let x = vec![0.1f32; batch * 262];
     let dout = vec![0.01f32; batch * 16];
     let mut g = vec![0.0f32; m.params().len()];
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    common::track_this_thread();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .start_handler(|_| common::track_this_thread())
+        .build()
+        .unwrap();
+    let probe = common::allocations();
+    pool.install(|| drop(std::hint::black_box(Vec::<u8>::with_capacity(8))));
+    assert!(common::allocations() > probe, "the counter sees the pool's workers");
     for par in [Parallelism::Seq, Parallelism::Rayon(2)] {
         let allocs = pool.install(|| {
             // warm-up: the workspace grows its per-task gradient buffers once
