@@ -19,7 +19,9 @@ pub fn exp_fast(x: f32) -> f32 {
     const LN2_LO: f32 = -2.121_944_4e-4;
     const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding it rounds to the nearest integer
     let x = x.clamp(-87.3, 88.3);
-    let n = (x * LOG2E + ROUND) - ROUND;
+    // adding ROUND rounds x·log2(e) to the nearest integer n: t = 1.5·2^23 + n
+    let t = x * LOG2E + ROUND;
+    let n = t - ROUND;
     let r = x - n * LN2_HI - n * LN2_LO;
     // Taylor/minimax coefficients of e^r on |r| <= ln2/2 (Cephes expf).
     let mut p = 1.987_569_1e-4_f32;
@@ -29,9 +31,8 @@ pub fn exp_fast(x: f32) -> f32 {
     p = p * r + 1.666_666_5e-1;
     p = p * r + 0.5;
     let e = (p * r * r + r) + 1.0;
-    // 2^n from the rounding itself: `t`'s low mantissa bits hold n (t = 1.5·2^23 + n), and
-    // shifting n + 127 into the exponent field drops everything above them
-    let t = x * LOG2E + ROUND;
+    // 2^n from the rounding itself: `t`'s low mantissa bits hold n, and shifting n + 127
+    // into the exponent field drops everything above them
     let bits = t.to_bits().wrapping_add(127) << 23;
     e * f32::from_bits(bits)
 }

@@ -612,7 +612,7 @@ fn rows_times_wt(out: &mut [f32], input: &[f32], w: &[f32], fan_in: usize, fp: f
     );
 }
 
-/// `out = W·x + b` for a row-major `W` of shape `[out.len(), x.len()]`, with eight
+/// `out = W·x + b` for a row-major `W` of shape `[out.len(), x.len()]`, with sixteen
 /// independent accumulators per row so LLVM can vectorise the dot products.
 fn matvec_bias(out: &mut [f32], w: &[f32], x: &[f32], b: &[f32]) {
     pulp::Arch::new().dispatch(MatvecBias { out, w, x, b });
