@@ -40,6 +40,11 @@ pub(crate) struct WmConfig {
     /// so the raw acceleration does not drown the gravity and rate terms (docs/decisions.md).
     #[serde(default)]
     pub(crate) balance: bool,
+    /// Normalise both models' input (observation ‖ action) by running statistics merged from
+    /// every rollout they train on (docs/decisions.md, "World-model input normalisation").
+    /// The reference has none.
+    #[serde(default)]
+    pub(crate) normalize_input: bool,
     /// Rollouts kept for training: 1 = the current rollout only (the paper).
     #[serde(default = "one_usize")]
     pub(crate) replay: usize,
@@ -94,6 +99,7 @@ impl Default for WmConfig {
     fn default() -> Self {
         Self {
             balance: false,
+            normalize_input: false,
             replay: 1,
             epochs: 5,
             minibatches: 4,
@@ -312,7 +318,16 @@ fn git_revision() -> String {
                 .output()
                 .ok()
                 .filter(|o| o.status.success())
-                .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+                .map(|o| {
+                    let rev = String::from_utf8_lossy(&o.stdout).trim().to_string();
+                    // tracked files changed since that commit: say so
+                    let dirty = std::process::Command::new("git")
+                        .args(["status", "--porcelain", "--untracked-files=no"])
+                        .output()
+                        .ok()
+                        .is_some_and(|s| s.status.success() && !s.stdout.is_empty());
+                    if dirty { format!("{rev}-dirty") } else { rev }
+                })
                 .unwrap_or_else(|| "unknown".into())
         })
         .clone()
@@ -384,13 +399,30 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     // The world model (H = 5) and the Recon model (H = 1) learn from the same rollouts with
     // their own optimisers; they only read the stored numbers, so no gradient reaches PPO.
     let seed = profile.run.seed;
-    let mut wm = WorldModelTrainer::new(WorldModel::init(262, 16, &[512, 256, 128], 5, seed ^ 0x3A));
-    let mut recon = WorldModelTrainer::new(WorldModel::init(262, 16, &[512, 256, 128], 1, seed ^ 0x3B));
+    let new_model = |h: usize, s: u64| {
+        let m = WorldModel::init(262, 16, &[512, 256, 128], h, seed ^ s);
+        WorldModelTrainer::new(if profile.wm.normalize_input {
+            m.with_input_normalization()
+        } else {
+            m
+        })
+    };
+    let (mut wm, mut recon) = (new_model(5, 0x3A), new_model(1, 0x3B));
     let (wm_path, recon_path) = (out.join("world_model.safetensors"), out.join("recon_model.safetensors"));
     if resume {
         runner.resume(&ckpt)?;
         wm.load(&wm_path)?;
         recon.load(&recon_path)?;
+        for (t, p) in [(&wm, &wm_path), (&recon, &recon_path)] {
+            if t.model.input_normalizer().is_some() != profile.wm.normalize_input {
+                bail!(
+                    "{}: input_norm: the file {} an input normaliser but the profile has wm.normalize_input = {}",
+                    p.display(),
+                    if t.model.input_normalizer().is_some() { "has" } else { "has no" },
+                    profile.wm.normalize_input
+                );
+            }
+        }
         eprintln!("resumed {} at iteration {}", ckpt.display(), runner.iteration);
     }
     let (n, steps) = (profile.run.num_envs, profile.ppo.steps_per_env);
@@ -443,6 +475,8 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             wm.component_weights = stats.weights();
             recon.component_weights = wm.component_weights;
         }
+        wm.model.observe(&st.obs, &st.actions, batch);
+        recon.model.observe(&st.obs, &st.actions, batch);
         replay.push(&st.obs, &st.actions, &targets, &recon_t);
         let m = replay.len();
         let (obs_r, act_r) = (&replay.obs[..m * OD], &replay.actions[..m * AD]);

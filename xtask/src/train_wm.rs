@@ -201,6 +201,8 @@ pub(crate) fn polish(
         r2_wm.push(r_squared_pooled(&pred, &targets, h - 1..h, 6..9));
         recon.model.predict(&obs, &act, n, &mut pred[..n * 9]);
         r2_recon.push(r_squared_pooled(&pred[..n * 9], &rt, 0..1, 6..9));
+        wm.model.observe(&obs, &act, n);
+        recon.model.observe(&obs, &act, n);
         replay.push(&obs, &act, &targets, &rt);
         let frac = if cfg.iterations > 1 {
             it as f32 / (cfg.iterations - 1) as f32

@@ -227,13 +227,20 @@ impl Mlp {
     /// name, shape and dtype, and that no tensor is left over.
     pub fn load(path: &Path) -> Result<Self, NnError> {
         let mut f = TensorFile::load(path)?;
-        check_meta(path, &f, "format", "locowm-mlp")?;
-        check_meta(path, &f, "format_version", FORMAT_VERSION)?;
-        check_meta(path, &f, "activation", "elu")?;
-        let sizes = parse_sizes(path, f.meta(path, "architecture")?)?;
-        let m = Mlp::read_tensors(path, &mut f, "", &sizes)?;
+        let m = Mlp::take_from(path, &mut f)?;
         f.expect_empty(path)?;
         Ok(m)
+    }
+
+    /// The network of a file written the way [`Mlp::save`] writes one (format, version,
+    /// activation, architecture, every name and shape checked), its tensors taken out of `f`;
+    /// whatever else the file holds stays there for the caller.
+    pub fn take_from(path: &Path, f: &mut TensorFile) -> Result<Self, NnError> {
+        check_meta(path, f, "format", "locowm-mlp")?;
+        check_meta(path, f, "format_version", FORMAT_VERSION)?;
+        check_meta(path, f, "activation", "elu")?;
+        let sizes = parse_sizes(path, f.meta(path, "architecture")?)?;
+        Mlp::read_tensors(path, f, "", &sizes)
     }
 }
 

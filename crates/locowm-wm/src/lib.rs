@@ -22,7 +22,7 @@ pub use train::{RolloutTargets, WorldModelTrainer, r_squared, r_squared_pooled, 
 
 use std::path::Path;
 
-use locowm_nn::{Mlp, MlpWorkspace, NnError};
+use locowm_nn::{EmpiricalNormalizer, Mlp, MlpWorkspace, NnError};
 
 /// Values per forecast step: angular velocity (3), acceleration (3), projected gravity (3).
 pub const SUBSTATE_DIM: usize = 9;
@@ -42,12 +42,20 @@ pub trait SubstatePredictor {
 
 /// The MLP world model `(obs ‖ action) → H·9`. Saved as a bare `Mlp` file (loadable
 /// into `torch.nn.Sequential`); the observation width is recorded in the file's metadata.
+///
+/// Optionally the input row is first normalised by running statistics
+/// ([`WorldModel::with_input_normalization`], rsl_rl's `EmpiricalNormalization`:
+/// `(x − mean) / (std + 0.01)`), merged from every rollout the model trains on
+/// ([`WorldModel::observe`]) and saved with the weights as the tensors `input_norm.mean` and
+/// `input_norm.var` (such a file loads into torch with `strict=False`, and the caller
+/// normalises). The reference model has none.
 #[derive(Clone, Debug)]
 pub struct WorldModel {
     /// The network; input `obs_dim + action_dim`, output `H·9`.
     pub net: Mlp,
     obs_dim: usize,
     horizon: usize,
+    input_norm: Option<EmpiricalNormalizer>,
     input: Vec<f32>,
     ws: MlpWorkspace,
 }
@@ -70,9 +78,55 @@ impl WorldModel {
             ws: net.workspace(1),
             horizon: out / SUBSTATE_DIM,
             obs_dim,
+            input_norm: None,
             input: Vec::new(),
             net,
         })
+    }
+
+    /// The same model with a fresh input normaliser (mean 0, variance 1, nothing merged yet:
+    /// the identity up to the 0.01 added to the std until [`WorldModel::observe`] runs).
+    pub fn with_input_normalization(mut self) -> Self {
+        self.input_norm = Some(EmpiricalNormalizer::new(self.net.input_dim()));
+        self
+    }
+
+    /// The input normaliser, if the model has one.
+    pub fn input_normalizer(&self) -> Option<&EmpiricalNormalizer> {
+        self.input_norm.as_ref()
+    }
+
+    /// Merges the `batch` rows of (`obs` ‖ `base_action`) into the input normaliser's
+    /// statistics; does nothing for a model without one.
+    pub fn observe(&mut self, obs: &[f32], base_action: &[f32], batch: usize) {
+        if self.input_norm.is_none() {
+            return;
+        }
+        self.fill_input(obs, base_action, batch);
+        if let Some(n) = &mut self.input_norm {
+            n.update(&self.input[..batch * self.net.input_dim()]);
+        }
+    }
+
+    /// Normalises rows of the network's input in place (nothing without a normaliser).
+    pub(crate) fn normalize_rows(&self, rows: &mut [f32]) {
+        if let Some(n) = &self.input_norm {
+            n.apply(rows);
+        }
+    }
+
+    /// `self.input` = the rows of (`obs` ‖ `base_action`).
+    fn fill_input(&mut self, obs: &[f32], base_action: &[f32], batch: usize) {
+        use crate::SubstatePredictor;
+        let (od, ad) = (self.obs_dim, self.action_dim());
+        assert_eq!(obs.len(), batch * od, "world model: obs shape");
+        assert_eq!(base_action.len(), batch * ad, "world model: action shape");
+        self.input.resize(batch * (od + ad), 0.0);
+        for r in 0..batch {
+            let row = &mut self.input[r * (od + ad)..(r + 1) * (od + ad)];
+            row[..od].copy_from_slice(&obs[r * od..(r + 1) * od]);
+            row[od..].copy_from_slice(&base_action[r * ad..(r + 1) * ad]);
+        }
     }
 
     /// A freshly initialised model `(obs_dim + action_dim) → hidden… → horizon·9` with
@@ -91,18 +145,48 @@ impl WorldModel {
 
     /// Loads a world model saved by [`WorldModel::save`].
     pub fn load(path: &Path) -> Result<Self, NnError> {
-        let f = locowm_nn::TensorFile::load(path)?;
+        let mut f = locowm_nn::TensorFile::load(path)?;
+        let bad = |field: &str, reason: String| NnError::Checkpoint {
+            path: path.to_path_buf(),
+            field: field.into(),
+            reason,
+        };
         let od = f.meta(path, "obs_dim")?;
-        let obs_dim = od.parse().map_err(|_| NnError::Checkpoint {
-            path: path.to_path_buf(),
-            field: "obs_dim".into(),
-            reason: format!("not an integer: {od:?}"),
-        })?;
-        Self::new(Mlp::load(path)?, obs_dim).map_err(|e| NnError::Checkpoint {
-            path: path.to_path_buf(),
-            field: "architecture".into(),
-            reason: e.to_string(),
-        })
+        let obs_dim = od
+            .parse()
+            .map_err(|_| bad("obs_dim", format!("not an integer: {od:?}")))?;
+        let net = Mlp::take_from(path, &mut f)?;
+        let d = net.input_dim();
+        let mut model = Self::new(net, obs_dim).map_err(|e| bad("architecture", e.to_string()))?;
+        if f.metadata.contains_key("input_norm.count") {
+            let count = f.meta(path, "input_norm.count")?;
+            let count = count
+                .parse()
+                .map_err(|_| bad("input_norm.count", format!("not an integer: {count:?}")))?;
+            let eps = f.meta(path, "input_norm.eps")?;
+            let eps: f32 = eps
+                .parse()
+                .ok()
+                .filter(|e: &f32| e.is_finite() && *e > 0.0)
+                .ok_or_else(|| bad("input_norm.eps", format!("not a positive number: {eps:?}")))?;
+            let mean = f.take(path, "input_norm.mean", &[d])?;
+            let var = f.take(path, "input_norm.var", &[d])?;
+            if let Some(i) = mean.iter().position(|m| !m.is_finite()) {
+                return Err(bad("input_norm.mean", format!("entry {i} is {}", mean[i])));
+            }
+            if let Some(i) = var.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+                return Err(bad("input_norm.var", format!("entry {i} is {}, not a variance", var[i])));
+            }
+            model.input_norm = Some(EmpiricalNormalizer {
+                mean,
+                var,
+                count,
+                eps,
+                until: None,
+            });
+        }
+        f.expect_empty(path)?;
+        Ok(model)
     }
 
     /// Saves the network with its observation width and horizon in the metadata.
@@ -118,6 +202,13 @@ impl WorldModel {
             "ang_vel_b*0.25,lin_acc_w*0.25,projected_gravity_b".into(),
         );
         self.net.write_tensors("", &mut f);
+        if let Some(n) = &self.input_norm {
+            let d = n.mean.len();
+            f.insert("input_norm.mean", &[d], &n.mean);
+            f.insert("input_norm.var", &[d], &n.var);
+            f.metadata.insert("input_norm.count".into(), n.count.to_string());
+            f.metadata.insert("input_norm.eps".into(), format!("{:?}", n.eps));
+        }
         f.save(path)
     }
 }
@@ -133,14 +224,9 @@ impl SubstatePredictor for WorldModel {
         self.net.input_dim() - self.obs_dim
     }
     fn predict(&mut self, obs: &[f32], base_action: &[f32], batch: usize, out: &mut [f32]) {
-        let (od, ad) = (self.obs_dim, self.action_dim());
-        assert_eq!(obs.len(), batch * od, "predict: obs shape");
-        assert_eq!(base_action.len(), batch * ad, "predict: action shape");
-        self.input.resize(batch * (od + ad), 0.0);
-        for r in 0..batch {
-            let row = &mut self.input[r * (od + ad)..(r + 1) * (od + ad)];
-            row[..od].copy_from_slice(&obs[r * od..(r + 1) * od]);
-            row[od..].copy_from_slice(&base_action[r * ad..(r + 1) * ad]);
+        self.fill_input(obs, base_action, batch);
+        if let Some(n) = &self.input_norm {
+            n.apply(&mut self.input);
         }
         if self.ws.capacity() < batch {
             self.ws = self.net.workspace(batch);

@@ -156,6 +156,7 @@ impl WorldModelTrainer {
                 if valid == 0 {
                     continue;
                 }
+                self.model.normalize_rows(&mut self.input);
                 let pred = self.model.net.forward(&self.input, mb, &mut self.ws, par);
                 let denom = (valid * SUBSTATE_DIM) as f32;
                 let mut loss = 0.0f64;
