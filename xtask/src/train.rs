@@ -366,6 +366,22 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             out.display()
         );
     }
+    if resume {
+        // before anything in the run directory is rewritten
+        for f in ["world_model.safetensors", "recon_model.safetensors"] {
+            let p = out.join(f);
+            let has = WorldModel::load(&p)?.input_normalizer().is_some();
+            if has != profile.wm.normalize_input {
+                bail!(
+                    "{}: input_norm: the file {} an input normaliser but {} has wm.normalize_input = {}",
+                    p.display(),
+                    if has { "has" } else { "has no" },
+                    config.display(),
+                    profile.wm.normalize_input
+                );
+            }
+        }
+    }
     std::fs::create_dir_all(&out)?;
     atomic_write(&out.join("config.toml"), toml::to_string(&profile)?.as_bytes())?;
     let cmdline: Vec<String> = std::env::args().collect();
@@ -413,16 +429,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         runner.resume(&ckpt)?;
         wm.load(&wm_path)?;
         recon.load(&recon_path)?;
-        for (t, p) in [(&wm, &wm_path), (&recon, &recon_path)] {
-            if t.model.input_normalizer().is_some() != profile.wm.normalize_input {
-                bail!(
-                    "{}: input_norm: the file {} an input normaliser but the profile has wm.normalize_input = {}",
-                    p.display(),
-                    if t.model.input_normalizer().is_some() { "has" } else { "has no" },
-                    profile.wm.normalize_input
-                );
-            }
-        }
+
         eprintln!("resumed {} at iteration {}", ckpt.display(), runner.iteration);
     }
     let (n, steps) = (profile.run.num_envs, profile.ppo.steps_per_env);
@@ -1005,7 +1012,36 @@ mod tests {
         assert_eq!(phases[1]["action_noise"], 0.0, "{m}");
         assert!(phases[1]["held_out_r2_last50"]["wm_gravity_h5"].is_number(), "{m}");
         assert!(dir.join("best/wm_eval.json").exists());
+        // the input normaliser merged every training rollout (60 × 16 × 24 samples) and the
+        // polish's (5 × 16 × 24)
+        let best = load_stage1(&dir.join("best")).unwrap();
+        let norm = best.world_model.model.input_normalizer().expect("normalize_input = true");
+        assert_eq!(norm.count, (best_iteration(&m) + 5) * 16 * 24, "{m}");
+        // resuming with a profile that disagrees with the files is an error naming them
+        let other = dir.join("no-norm.toml");
+        let text = std::fs::read_to_string(cfg).unwrap().replace("normalize_input = true", "normalize_input = false");
+        std::fs::write(&other, text).unwrap();
+        let e = format!(
+            "{:#}",
+            run(&[
+                "--config".into(),
+                other.display().to_string(),
+                "--out".into(),
+                dir.display().to_string(),
+                "--resume".into(),
+                "--iterations".into(),
+                "61".into()
+            ])
+            .unwrap_err()
+        );
+        assert!(e.contains("input_norm") && e.contains("world_model.safetensors"), "{e}");
+        let kept = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+        assert!(kept.contains("normalize_input = true"), "a refused resume rewrote config.toml: {kept}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn best_iteration(manifest: &serde_json::Value) -> u64 {
+        manifest["iteration"].as_u64().expect("best/manifest.json names its iteration")
     }
 
     #[test]
@@ -1108,6 +1144,7 @@ mod tests {
         check("[wm]\nreplay = 0\n", "wm.replay");
         check("[wm]\nepochs = 0\n", "wm.epochs");
         check("[wm]\nbalanced = true\n", "balanced");
+        check("[wm]\nnormalize_input = 1\n", "expected a boolean");
         check("[select]\nspeeds = [1.0, 0.0]\n", "select.speeds");
         check("[select]\nspeeds = [1.0]\ntrials = 0\n", "select.trials");
         check("[[wm.polish]]\niterations = 5\n", "wm.polish needs [select]");
@@ -1131,6 +1168,7 @@ mod tests {
         std::fs::write(&p, format!("{base}[wm]\nbalance = true\nreplay = 4\n")).unwrap();
         let prof = load_profile(&p).unwrap();
         assert!(prof.wm.balance && prof.wm.replay == 4 && prof.wm.epochs == 5 && prof.select.speeds.is_empty());
+        assert!(!prof.wm.normalize_input, "the reference has no input normalisation");
         assert!(prof.wm.polish.is_empty());
         let _ = std::fs::remove_dir_all(&dir);
     }

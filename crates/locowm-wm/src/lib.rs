@@ -40,8 +40,8 @@ pub trait SubstatePredictor {
     fn predict(&mut self, obs: &[f32], base_action: &[f32], batch: usize, out: &mut [f32]);
 }
 
-/// The MLP world model `(obs ‖ action) → H·9`. Saved as a bare `Mlp` file (loadable
-/// into `torch.nn.Sequential`); the observation width is recorded in the file's metadata.
+/// The MLP world model `(obs ‖ action) → H·9`. Saved as an `Mlp` file (loadable into
+/// `torch.nn.Sequential`) with the observation width in the file's metadata.
 ///
 /// Optionally the input row is first normalised by running statistics
 /// ([`WorldModel::with_input_normalization`], rsl_rl's `EmpiricalNormalization`:
@@ -158,7 +158,7 @@ impl WorldModel {
         let net = Mlp::take_from(path, &mut f)?;
         let d = net.input_dim();
         let mut model = Self::new(net, obs_dim).map_err(|e| bad("architecture", e.to_string()))?;
-        if f.metadata.contains_key("input_norm.count") {
+        if f.metadata.keys().any(|k| k.starts_with("input_norm.")) {
             let count = f.meta(path, "input_norm.count")?;
             let count = count
                 .parse()
@@ -256,6 +256,133 @@ mod tests {
         assert_eq!(rows[1], [false, false, false]);
         assert_eq!(rows[2], [true, true, false]);
         assert_eq!(rows[3], [true, false, false]);
+    }
+
+    /// A one-layer model 3 → 9 whose output c is input c mod 3 (weights 1) plus bias c/10.
+    fn pass_through(with_norm: bool) -> WorldModel {
+        let mut params = vec![0.0f32; 9 * 3 + 9];
+        for c in 0..9 {
+            params[c * 3 + c % 3] = 1.0;
+            params[27 + c] = c as f32 / 10.0;
+        }
+        let m = WorldModel::new(Mlp::from_params(&[3, 9], params).unwrap(), 2).unwrap();
+        if with_norm { m.with_input_normalization() } else { m }
+    }
+
+    /// rows (1, 2 | 3) and (3, 6 | 9): mean (2, 4, 6), biased variance (1, 4, 9); the
+    /// normalised row is (x − mean) / (std + 0.01).
+    #[test]
+    fn input_normalisation_by_hand() {
+        let (obs, act) = ([1.0f32, 2.0, 3.0, 6.0], [3.0f32, 9.0]);
+        let mut m = pass_through(true);
+        m.observe(&obs, &act, 2);
+        let n = m.input_normalizer().unwrap();
+        assert_eq!((n.mean.as_slice(), n.var.as_slice(), n.count), (&[2.0, 4.0, 6.0][..], &[1.0, 4.0, 9.0][..], 2));
+        let mut out = [0.0f32; 18];
+        m.predict(&obs, &act, 2, &mut out);
+        let want = [-1.0 / 1.01, -2.0 / 2.01, -3.0 / 3.01, 1.0 / 1.01, 2.0 / 2.01, 3.0 / 3.01];
+        for r in 0..2 {
+            for c in 0..9 {
+                let w = want[r * 3 + c % 3] + c as f32 / 10.0;
+                assert!((out[r * 9 + c] - w).abs() < 1e-6, "row {r} comp {c}: {} vs {w}", out[r * 9 + c]);
+            }
+        }
+        // without a normaliser, observe changes nothing and predict sees the raw input
+        let mut raw = pass_through(false);
+        raw.observe(&obs, &act, 2);
+        assert!(raw.input_normalizer().is_none());
+        raw.predict(&obs, &act, 2, &mut out);
+        assert_eq!(out[9..12], [3.0, 6.1, 9.2]);
+    }
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("locowm-wm-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d.join("wm.safetensors")
+    }
+
+    #[test]
+    fn the_normaliser_is_saved_and_checked_on_load() {
+        let mut m = pass_through(true);
+        m.observe(&[1.0, 2.0, 3.0, 6.0], &[3.0, 9.0], 2);
+        let p = tmp("norm");
+        m.save(&p).unwrap();
+        let mut back = WorldModel::load(&p).unwrap();
+        assert_eq!(back.input_normalizer(), m.input_normalizer());
+        let (mut a, mut b) = ([0.0f32; 9], [0.0f32; 9]);
+        m.predict(&[0.5, 0.5], &[0.5], 1, &mut a);
+        back.predict(&[0.5, 0.5], &[0.5], 1, &mut b);
+        assert_eq!(a, b);
+        // a model without one stays without one
+        pass_through(false).save(&p).unwrap();
+        assert!(WorldModel::load(&p).unwrap().input_normalizer().is_none());
+        // bad fields are errors naming them
+        let broken = |edit: &dyn Fn(&mut locowm_nn::TensorFile)| {
+            m.save(&p).unwrap();
+            let mut f = locowm_nn::TensorFile::load(&p).unwrap();
+            edit(&mut f);
+            f.save(&p).unwrap();
+            WorldModel::load(&p).unwrap_err().to_string()
+        };
+        let e = broken(&|f| {
+            f.metadata.insert("input_norm.count".into(), "two".into());
+        });
+        assert!(e.contains("input_norm.count") && e.contains("wm.safetensors"), "{e}");
+        let e = broken(&|f| {
+            f.metadata.insert("input_norm.eps".into(), "-1".into());
+        });
+        assert!(e.contains("input_norm.eps"), "{e}");
+        let e = broken(&|f| f.insert("input_norm.var", &[3], &[1.0, -4.0, 9.0]));
+        assert!(e.contains("input_norm.var") && e.contains("entry 1"), "{e}");
+        let e = broken(&|f| f.insert("input_norm.mean", &[2], &[0.0, 0.0]));
+        assert!(e.contains("input_norm.mean") && e.contains("shape"), "{e}");
+        let e = broken(&|f| {
+            f.metadata.remove("input_norm.count");
+        });
+        assert!(e.contains("input_norm.count"), "tensors without their count: {e}");
+        let e = broken(&|f| {
+            f.metadata.remove("input_norm.count");
+            f.tensors.remove("input_norm.mean");
+            f.tensors.remove("input_norm.var");
+        });
+        assert!(e.contains("input_norm.count"), "an eps alone is not a file without a normaliser: {e}");
+        let _ = std::fs::remove_dir_all(p.parent().unwrap());
+    }
+
+    /// Training a normalised model is training the bare network on normalised inputs: the
+    /// same steps give the same weights.
+    #[test]
+    fn training_sees_the_normalised_input() {
+        use locowm_nn::{MlpConfig, Rng, SeedableRng};
+        use locowm_nn::RngExt as _;
+        let mut rng = Rng::seed_from_u64(5);
+        let (od, ad, n) = (3usize, 2usize, 64usize);
+        let obs: Vec<f32> = (0..n * od).map(|_| rng.random_range(-2.0f32..5.0)).collect();
+        let act: Vec<f32> = (0..n * ad).map(|_| rng.random_range(-0.1f32..0.1)).collect();
+        let recorded: Vec<f32> = (0..n * 9).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        let t = crate::rollout_targets(&recorded, &vec![false; n], n, 1);
+        let net = Mlp::new(&MlpConfig::new(&[od + ad, 16, 9]), &mut rng);
+        let init = net.params().to_vec();
+        let mut normed = WorldModel::new(net.clone(), od).unwrap().with_input_normalization();
+        normed.observe(&obs, &act, n);
+        let mut rows: Vec<f32> = (0..n)
+            .flat_map(|r| obs[r * od..][..od].iter().chain(&act[r * ad..][..ad]).copied().collect::<Vec<_>>())
+            .collect();
+        normed.input_normalizer().unwrap().apply(&mut rows);
+        let (nobs, nact): (Vec<f32>, Vec<f32>) = {
+            let (mut o, mut a) = (Vec::new(), Vec::new());
+            for r in rows.chunks(od + ad) {
+                o.extend_from_slice(&r[..od]);
+                a.extend_from_slice(&r[od..]);
+            }
+            (o, a)
+        };
+        let mut a = crate::WorldModelTrainer::new(normed);
+        let mut b = crate::WorldModelTrainer::new(WorldModel::new(net, od).unwrap());
+        a.train(&obs, &act, &t, 2, 4, &mut Rng::seed_from_u64(9));
+        b.train(&nobs, &nact, &t, 2, 4, &mut Rng::seed_from_u64(9));
+        assert_eq!(a.model.net.params(), b.model.net.params());
+        assert_ne!(a.model.net.params(), init.as_slice(), "the steps moved the weights");
     }
 
     #[test]
