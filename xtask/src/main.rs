@@ -49,7 +49,7 @@ commands:
                       in assets/checkpoints/ (one column per method); --train first trains (or
                       resumes) Stage 1 with the quick profile in runs/reproduce-stage1 and
                       evaluates that instead of the committed base policy
-  train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR]
+  train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR] [--seed S] [--balance] [--fresh [--normalize-input]]
                       continue training a Stage-1 run's world model and Recon model on fresh
                       rollouts of its frozen base policy (mean action + noise); new checkpoint
   eval-wm --run <dir> [--envs N] [--steps N] [--seed S]

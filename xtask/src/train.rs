@@ -1015,11 +1015,17 @@ mod tests {
         // the input normaliser merged every training rollout (60 × 16 × 24 samples) and the
         // polish's (5 × 16 × 24)
         let best = load_stage1(&dir.join("best")).unwrap();
-        let norm = best.world_model.model.input_normalizer().expect("normalize_input = true");
+        let norm = best
+            .world_model
+            .model
+            .input_normalizer()
+            .expect("normalize_input = true");
         assert_eq!(norm.count, (best_iteration(&m) + 5) * 16 * 24, "{m}");
         // resuming with a profile that disagrees with the files is an error naming them
         let other = dir.join("no-norm.toml");
-        let text = std::fs::read_to_string(cfg).unwrap().replace("normalize_input = true", "normalize_input = false");
+        let text = std::fs::read_to_string(cfg)
+            .unwrap()
+            .replace("normalize_input = true", "normalize_input = false");
         std::fs::write(&other, text).unwrap();
         let e = format!(
             "{:#}",
@@ -1036,12 +1042,17 @@ mod tests {
         );
         assert!(e.contains("input_norm") && e.contains("world_model.safetensors"), "{e}");
         let kept = std::fs::read_to_string(dir.join("config.toml")).unwrap();
-        assert!(kept.contains("normalize_input = true"), "a refused resume rewrote config.toml: {kept}");
+        assert!(
+            kept.contains("normalize_input = true"),
+            "a refused resume rewrote config.toml: {kept}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 
     fn best_iteration(manifest: &serde_json::Value) -> u64 {
-        manifest["iteration"].as_u64().expect("best/manifest.json names its iteration")
+        manifest["iteration"]
+            .as_u64()
+            .expect("best/manifest.json names its iteration")
     }
 
     #[test]

@@ -1,6 +1,8 @@
 //! `cargo xtask train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD]
-//! [--seed S] [--balance] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR]`: continues
-//! training a Stage-1 run's world model and Recon model on fresh rollouts of its *frozen* base
+//! [--seed S] [--balance] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR]
+//! [--fresh [--normalize-input]]`: continues training a Stage-1 run's world model and Recon
+//! model (or, with `--fresh`, new ones of the same shape, initialised from `--seed`, so two
+//! recipes can be compared on the same frozen policy) on fresh rollouts of its *frozen* base
 //! policy, acting with its mean action plus optional Gaussian noise. Stage 2 queries the world
 //! model with mean actions, while Stage 1 trains it on the exploration-noised actions of a
 //! policy that is still learning; this phase trains it on the distribution it will be used on
@@ -35,7 +37,12 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let epochs: usize = flags.parsed("--epochs")?.unwrap_or(5);
     let minibatches: usize = flags.parsed("--minibatches")?.unwrap_or(4);
     let lr_end: Option<f32> = flags.parsed("--lr-end")?;
+    let fresh = flags.switch("--fresh");
+    let normalize = flags.switch("--normalize-input");
     flags.finish()?;
+    if normalize && !fresh {
+        bail!("--normalize-input needs --fresh: a trained model cannot take an input normaliser");
+    }
     if envs == 0 || iterations == 0 || !(noise >= 0.0 && noise.is_finite()) {
         bail!("--envs and --iterations must be ≥ 1 and --action-noise a non-negative number");
     }
@@ -54,6 +61,14 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         world_model: mut wm,
         mut recon,
     } = crate::train::load_stage1(&dir)?;
+    if fresh {
+        let new = |h: usize, s: u64| {
+            let m =
+                locowm_wm::WorldModel::init(wm.model.obs_dim(), wm.model.action_dim(), &[512, 256, 128], h, seed ^ s);
+            WorldModelTrainer::new(if normalize { m.with_input_normalization() } else { m })
+        };
+        (wm, recon) = (new(wm.model.horizon(), 0x3A), new(1, 0x3B));
+    }
     if balance {
         // the run's running statistics if it kept them, else the first polish rollout's
         let stats = dir.join("wm_balance.json");
@@ -98,6 +113,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let manifest = serde_json::json!({
         "method": "Base Policy",
         "stage1_run": dir.display().to_string(),
+        "fresh_models": fresh, "normalize_input": normalize,
         "world_model_polish": cfg.describe(&wm, &report),
         "sha256": files,
     });
@@ -274,6 +290,7 @@ mod tests {
         assert!(e(&["--run", "a", "--out", "b", "--action-noise", "-1"]).contains("non-negative"));
         assert!(e(&["--run", "a", "--out", "b", "--replay", "0"]).contains("--replay"));
         assert!(e(&["--run", "a", "--out", "b", "--lr-end", "1"]).contains("--lr-end"));
+        assert!(e(&["--run", "a", "--out", "b", "--normalize-input"]).contains("needs --fresh"));
         assert!(e(&["--run", "/no/such/run", "--out", "b"]).contains("/no/such/run/config.toml"));
     }
 }

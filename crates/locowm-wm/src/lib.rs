@@ -175,7 +175,10 @@ impl WorldModel {
                 return Err(bad("input_norm.mean", format!("entry {i} is {}", mean[i])));
             }
             if let Some(i) = var.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
-                return Err(bad("input_norm.var", format!("entry {i} is {}, not a variance", var[i])));
+                return Err(bad(
+                    "input_norm.var",
+                    format!("entry {i} is {}, not a variance", var[i]),
+                ));
             }
             model.input_norm = Some(EmpiricalNormalizer {
                 mean,
@@ -277,14 +280,28 @@ mod tests {
         let mut m = pass_through(true);
         m.observe(&obs, &act, 2);
         let n = m.input_normalizer().unwrap();
-        assert_eq!((n.mean.as_slice(), n.var.as_slice(), n.count), (&[2.0, 4.0, 6.0][..], &[1.0, 4.0, 9.0][..], 2));
+        assert_eq!(
+            (n.mean.as_slice(), n.var.as_slice(), n.count),
+            (&[2.0, 4.0, 6.0][..], &[1.0, 4.0, 9.0][..], 2)
+        );
         let mut out = [0.0f32; 18];
         m.predict(&obs, &act, 2, &mut out);
-        let want = [-1.0 / 1.01, -2.0 / 2.01, -3.0 / 3.01, 1.0 / 1.01, 2.0 / 2.01, 3.0 / 3.01];
+        let want = [
+            -1.0 / 1.01,
+            -2.0 / 2.01,
+            -3.0 / 3.01,
+            1.0 / 1.01,
+            2.0 / 2.01,
+            3.0 / 3.01,
+        ];
         for r in 0..2 {
             for c in 0..9 {
                 let w = want[r * 3 + c % 3] + c as f32 / 10.0;
-                assert!((out[r * 9 + c] - w).abs() < 1e-6, "row {r} comp {c}: {} vs {w}", out[r * 9 + c]);
+                assert!(
+                    (out[r * 9 + c] - w).abs() < 1e-6,
+                    "row {r} comp {c}: {} vs {w}",
+                    out[r * 9 + c]
+                );
             }
         }
         // without a normaliser, observe changes nothing and predict sees the raw input
@@ -345,7 +362,10 @@ mod tests {
             f.tensors.remove("input_norm.mean");
             f.tensors.remove("input_norm.var");
         });
-        assert!(e.contains("input_norm.count"), "an eps alone is not a file without a normaliser: {e}");
+        assert!(
+            e.contains("input_norm.count"),
+            "an eps alone is not a file without a normaliser: {e}"
+        );
         let _ = std::fs::remove_dir_all(p.parent().unwrap());
     }
 
@@ -353,8 +373,8 @@ mod tests {
     /// same steps give the same weights.
     #[test]
     fn training_sees_the_normalised_input() {
-        use locowm_nn::{MlpConfig, Rng, SeedableRng};
         use locowm_nn::RngExt as _;
+        use locowm_nn::{MlpConfig, Rng, SeedableRng};
         let mut rng = Rng::seed_from_u64(5);
         let (od, ad, n) = (3usize, 2usize, 64usize);
         let obs: Vec<f32> = (0..n * od).map(|_| rng.random_range(-2.0f32..5.0)).collect();
@@ -366,7 +386,13 @@ mod tests {
         let mut normed = WorldModel::new(net.clone(), od).unwrap().with_input_normalization();
         normed.observe(&obs, &act, n);
         let mut rows: Vec<f32> = (0..n)
-            .flat_map(|r| obs[r * od..][..od].iter().chain(&act[r * ad..][..ad]).copied().collect::<Vec<_>>())
+            .flat_map(|r| {
+                obs[r * od..][..od]
+                    .iter()
+                    .chain(&act[r * ad..][..ad])
+                    .copied()
+                    .collect::<Vec<_>>()
+            })
             .collect();
         normed.input_normalizer().unwrap().apply(&mut rows);
         let (nobs, nact): (Vec<f32>, Vec<f32>) = {
