@@ -429,7 +429,6 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         runner.resume(&ckpt)?;
         wm.load(&wm_path)?;
         recon.load(&recon_path)?;
-
         eprintln!("resumed {} at iteration {}", ckpt.display(), runner.iteration);
     }
     let (n, steps) = (profile.run.num_envs, profile.ppo.steps_per_env);
@@ -1020,7 +1019,8 @@ mod tests {
             .model
             .input_normalizer()
             .expect("normalize_input = true");
-        assert_eq!(norm.count, (best_iteration(&m) + 5) * 16 * 24, "{m}");
+        let it = m["iteration"].as_u64().expect("best/manifest.json names its iteration");
+        assert_eq!(norm.count, (it + 5) * 16 * 24, "{m}");
         // resuming with a profile that disagrees with the files is an error naming them
         let other = dir.join("no-norm.toml");
         let text = std::fs::read_to_string(cfg)
@@ -1047,12 +1047,6 @@ mod tests {
             "a refused resume rewrote config.toml: {kept}"
         );
         let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    fn best_iteration(manifest: &serde_json::Value) -> u64 {
-        manifest["iteration"]
-            .as_u64()
-            .expect("best/manifest.json names its iteration")
     }
 
     #[test]
