@@ -82,6 +82,9 @@ pub(crate) struct PolishPhase {
     /// Minibatches per epoch in this phase (default: `wm.minibatches`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(crate) minibatches: Option<usize>,
+    /// Start from a new environment every this many rollouts (default: one for the phase).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) restart_every: Option<u64>,
 }
 
 impl PolishPhase {
@@ -199,6 +202,9 @@ pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
             if !(v.is_finite() && v > 0.0 && v <= 1e-2) {
                 bail!("{} must be in (0, 0.01], got {v}", f(name));
             }
+        }
+        if ph.restart_every == Some(0) {
+            bail!("{} must be at least 1 rollout", f("restart_every"));
         }
         let (replay, epochs, minibatches) = ph.schedule(w);
         if !(1..=64).contains(&replay) {
@@ -829,6 +835,7 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
             minibatches,
             lr_start: ph.lr_start,
             lr_end: ph.lr_end,
+            restart_every: ph.restart_every,
             weights_from_first_rollout: false,
         };
         eprintln!(
@@ -1165,6 +1172,10 @@ mod tests {
         check("[[wm.polish]]\niterations = 5\nnoise = 0.1\n", "noise");
         check("[[wm.polish]]\niterations = 5\nreplay = 65\n", "wm.polish[0].replay");
         check("[[wm.polish]]\niterations = 5\nepochs = 0\n", "wm.polish[0].epochs");
+        check(
+            "[[wm.polish]]\niterations = 5\nrestart_every = 0\n",
+            "wm.polish[0].restart_every",
+        );
         check(
             "[[wm.polish]]\niterations = 5\nminibatches = 0\n",
             "wm.polish[0].minibatches",

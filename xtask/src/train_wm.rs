@@ -1,6 +1,6 @@
 //! `cargo xtask train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD]
 //! [--seed S] [--balance] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR]
-//! [--fresh [--normalize-input]]`: continues training a Stage-1 run's world model and Recon
+//! [--restart-every K] [--fresh [--normalize-input]]`: continues training a Stage-1 run's world model and Recon
 //! model (or, with `--fresh`, new ones of the same shape, initialised from `--seed`, so two
 //! recipes can be compared on the same frozen policy) on fresh rollouts of its *frozen* base
 //! policy, acting with its mean action plus optional Gaussian noise. Stage 2 queries the world
@@ -37,6 +37,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let epochs: usize = flags.parsed("--epochs")?.unwrap_or(5);
     let minibatches: usize = flags.parsed("--minibatches")?.unwrap_or(4);
     let lr_end: Option<f32> = flags.parsed("--lr-end")?;
+    let restart_every: Option<u64> = flags.parsed("--restart-every")?;
     let fresh = flags.switch("--fresh");
     let normalize = flags.switch("--normalize-input");
     flags.finish()?;
@@ -51,6 +52,9 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     }
     if lr_end.is_some_and(|v| !(v.is_finite() && v > 0.0 && v <= 1e-2)) {
         bail!("--lr-end must be in (0, 0.01]");
+    }
+    if restart_every == Some(0) {
+        bail!("--restart-every must be at least 1 rollout");
     }
     if out == dir {
         bail!("--out must differ from --run: the Stage-1 checkpoint stays as it was");
@@ -90,6 +94,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         minibatches,
         lr_start: wm.learning_rate,
         lr_end: lr_end.unwrap_or(wm.learning_rate),
+        restart_every,
         weights_from_first_rollout: balance && !dir.join("wm_balance.json").exists(),
     };
     let bar = locowm_ppo::progress_bar(iterations, 0);
@@ -140,6 +145,9 @@ pub(crate) struct PolishConfig {
     /// Learning rate at the first rollout and at the last, linearly in between.
     pub(crate) lr_start: f32,
     pub(crate) lr_end: f32,
+    /// Start from a new environment (curriculum, episodes, pushes all from scratch, a seed of
+    /// its own) every this many rollouts; `None` keeps one environment for the whole phase.
+    pub(crate) restart_every: Option<u64>,
     /// Set both models' component weights to 1 / variance of the first polish rollout.
     pub(crate) weights_from_first_rollout: bool,
 }
@@ -154,7 +162,7 @@ impl PolishConfig {
     pub(crate) fn describe(&self, wm: &WorldModelTrainer, r: &PolishReport) -> serde_json::Value {
         serde_json::json!({"iterations": self.iterations, "envs": self.envs, "steps_per_env": self.steps,
             "action_noise": self.noise, "seed": self.seed, "replay": self.replay, "epochs": self.epochs,
-            "minibatches": self.minibatches, "lr_start": self.lr_start, "lr_end": self.lr_end,
+            "minibatches": self.minibatches, "lr_start": self.lr_start, "lr_end": self.lr_end, "restart_every": self.restart_every,
             "component_weights": wm.component_weights.to_vec(),
             "held_out_r2_last50": {"wm_gravity_h5": r.wm_gravity_h5, "recon_gravity": r.recon_gravity}})
     }
@@ -162,7 +170,8 @@ impl PolishConfig {
 
 /// Trains `wm` and `recon` on `cfg.iterations` fresh rollouts of the frozen `actor` (mean
 /// action + noise) in `env_cfg`'s environment, `cfg.replay` rollouts at a time, with the
-/// learning rate going linearly from `cfg.lr_start` to `cfg.lr_end`. The models only read
+/// learning rate going linearly from `cfg.lr_start` to `cfg.lr_end`, restarting the environment
+/// every `cfg.restart_every` rollouts if set. The models only read
 /// stored numbers, so the actor is untouched.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn polish(
@@ -176,7 +185,8 @@ pub(crate) fn polish(
 ) -> Result<PolishReport> {
     let (envs, steps, seed) = (cfg.envs, cfg.steps, cfg.seed);
     let (od, ad) = (locowm_sim::POLICY_OBS, locowm_sim::ACTIONS);
-    let mut env = Go2wVecEnv::new(env_cfg.clone(), RobotModel::load(&default_urdf())?, envs);
+    let robot = RobotModel::load(&default_urdf())?;
+    let mut env = Go2wVecEnv::new(env_cfg.clone(), robot.clone(), envs);
     env.reset(seed);
     let n = steps * envs;
     let (mut obs, mut act) = (vec![0.0f32; n * od], vec![0.0f32; n * ad]);
@@ -188,6 +198,10 @@ pub(crate) fn polish(
     let mut rng = Rng::seed_from_u64(seed ^ 0xA11CE);
     let (mut r2_wm, mut r2_recon) = (Vec::new(), Vec::new());
     for it in 0..cfg.iterations {
+        if it > 0 && cfg.restart_every.is_some_and(|k| it % k == 0) {
+            env = Go2wVecEnv::new(env_cfg.clone(), robot.clone(), envs);
+            env.reset(mix_seed(seed ^ 0x5E5E7, it));
+        }
         for t in 0..steps {
             let o = &mut obs[t * envs * od..(t + 1) * envs * od];
             o.copy_from_slice(env.observations().0);
@@ -290,6 +304,7 @@ mod tests {
         assert!(e(&["--run", "a", "--out", "b", "--action-noise", "-1"]).contains("non-negative"));
         assert!(e(&["--run", "a", "--out", "b", "--replay", "0"]).contains("--replay"));
         assert!(e(&["--run", "a", "--out", "b", "--lr-end", "1"]).contains("--lr-end"));
+        assert!(e(&["--run", "a", "--out", "b", "--restart-every", "0"]).contains("--restart-every"));
         assert!(e(&["--run", "a", "--out", "b", "--normalize-input"]).contains("needs --fresh"));
         assert!(e(&["--run", "/no/such/run", "--out", "b"]).contains("/no/such/run/config.toml"));
     }
