@@ -85,6 +85,9 @@ pub(crate) struct PolishPhase {
     /// Start from a new environment every this many rollouts (default: one for the phase).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(crate) restart_every: Option<u64>,
+    /// End the phase with the weights averaged over its last this many rollouts (default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) average_last: Option<u64>,
 }
 
 impl PolishPhase {
@@ -205,6 +208,13 @@ pub(crate) fn load_profile(path: &Path) -> Result<Profile> {
         }
         if ph.restart_every == Some(0) {
             bail!("{} must be at least 1 rollout", f("restart_every"));
+        }
+        if ph.average_last.is_some_and(|k| k == 0 || k > ph.iterations) {
+            bail!(
+                "{} must be 1..={} (the phase's rollouts)",
+                f("average_last"),
+                ph.iterations
+            );
         }
         let (replay, epochs, minibatches) = ph.schedule(w);
         if !(1..=64).contains(&replay) {
@@ -836,6 +846,7 @@ fn polish_best(out: &Path, profile: &Profile, weights: Option<[f32; 9]>) -> Resu
             lr_start: ph.lr_start,
             lr_end: ph.lr_end,
             restart_every: ph.restart_every,
+            average_last: ph.average_last,
             weights_from_first_rollout: false,
         };
         eprintln!(
@@ -1175,6 +1186,10 @@ mod tests {
         check(
             "[[wm.polish]]\niterations = 5\nrestart_every = 0\n",
             "wm.polish[0].restart_every",
+        );
+        check(
+            "[[wm.polish]]\niterations = 5\naverage_last = 6\n",
+            "wm.polish[0].average_last",
         );
         check(
             "[[wm.polish]]\niterations = 5\nminibatches = 0\n",

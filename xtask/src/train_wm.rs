@@ -1,6 +1,6 @@
 //! `cargo xtask train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD]
 //! [--seed S] [--balance] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR]
-//! [--restart-every K] [--fresh [--normalize-input]]`: continues training a Stage-1 run's world model and Recon
+//! [--restart-every K] [--average-last K] [--fresh [--normalize-input]]`: continues training a Stage-1 run's world model and Recon
 //! model (or, with `--fresh`, new ones of the same shape, initialised from `--seed`, so two
 //! recipes can be compared on the same frozen policy) on fresh rollouts of its *frozen* base
 //! policy, acting with its mean action plus optional Gaussian noise. Stage 2 queries the world
@@ -38,6 +38,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let minibatches: usize = flags.parsed("--minibatches")?.unwrap_or(4);
     let lr_end: Option<f32> = flags.parsed("--lr-end")?;
     let restart_every: Option<u64> = flags.parsed("--restart-every")?;
+    let average_last: Option<u64> = flags.parsed("--average-last")?;
     let fresh = flags.switch("--fresh");
     let normalize = flags.switch("--normalize-input");
     flags.finish()?;
@@ -55,6 +56,9 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     }
     if restart_every == Some(0) {
         bail!("--restart-every must be at least 1 rollout");
+    }
+    if average_last.is_some_and(|k| k == 0 || k > iterations) {
+        bail!("--average-last must be 1..=--iterations rollouts");
     }
     if out == dir {
         bail!("--out must differ from --run: the Stage-1 checkpoint stays as it was");
@@ -95,6 +99,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         lr_start: wm.learning_rate,
         lr_end: lr_end.unwrap_or(wm.learning_rate),
         restart_every,
+        average_last,
         weights_from_first_rollout: balance && !dir.join("wm_balance.json").exists(),
     };
     let bar = locowm_ppo::progress_bar(iterations, 0);
@@ -148,6 +153,9 @@ pub(crate) struct PolishConfig {
     /// Start from a new environment (curriculum, episodes, pushes all from scratch, a seed of
     /// its own) every this many rollouts; `None` keeps one environment for the whole phase.
     pub(crate) restart_every: Option<u64>,
+    /// Finish with both models' weights averaged uniformly over the states after each of the
+    /// phase's last this many rollouts (stochastic weight averaging); `None` keeps the last.
+    pub(crate) average_last: Option<u64>,
     /// Set both models' component weights to 1 / variance of the first polish rollout.
     pub(crate) weights_from_first_rollout: bool,
 }
@@ -163,6 +171,7 @@ impl PolishConfig {
         serde_json::json!({"iterations": self.iterations, "envs": self.envs, "steps_per_env": self.steps,
             "action_noise": self.noise, "seed": self.seed, "replay": self.replay, "epochs": self.epochs,
             "minibatches": self.minibatches, "lr_start": self.lr_start, "lr_end": self.lr_end, "restart_every": self.restart_every,
+            "average_last": self.average_last,
             "component_weights": wm.component_weights.to_vec(),
             "held_out_r2_last50": {"wm_gravity_h5": r.wm_gravity_h5, "recon_gravity": r.recon_gravity}})
     }
@@ -171,7 +180,8 @@ impl PolishConfig {
 /// Trains `wm` and `recon` on `cfg.iterations` fresh rollouts of the frozen `actor` (mean
 /// action + noise) in `env_cfg`'s environment, `cfg.replay` rollouts at a time, with the
 /// learning rate going linearly from `cfg.lr_start` to `cfg.lr_end`, restarting the environment
-/// every `cfg.restart_every` rollouts if set. The models only read
+/// every `cfg.restart_every` rollouts and averaging the weights over the last `cfg.average_last`
+/// if set. The held-out figures are the unaveraged model's. The models only read
 /// stored numbers, so the actor is untouched.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn polish(
@@ -197,6 +207,7 @@ pub(crate) fn polish(
     let mut ws = actor.workspace(envs);
     let mut rng = Rng::seed_from_u64(seed ^ 0xA11CE);
     let (mut r2_wm, mut r2_recon) = (Vec::new(), Vec::new());
+    let (mut avg_wm, mut avg_recon) = (Vec::new(), Vec::new());
     for it in 0..cfg.iterations {
         if it > 0 && cfg.restart_every.is_some_and(|k| it % k == 0) {
             env = Go2wVecEnv::new(env_cfg.clone(), robot.clone(), envs);
@@ -246,6 +257,12 @@ pub(crate) fn polish(
         let mut wrng = Rng::seed_from_u64(mix_seed(seed ^ 0x78, it));
         wm.train(o, a, &replay.wm, cfg.epochs, cfg.minibatches, &mut wrng);
         recon.train(o, a, &replay.recon, cfg.epochs, cfg.minibatches, &mut wrng);
+        if let Some(k) = cfg.average_last.filter(|&k| it + k >= cfg.iterations) {
+            // the c-th averaged state, c = 1..=k
+            let c = (it + k + 1 - cfg.iterations) as f32;
+            running_mean(&mut avg_wm, wm.model.net.params(), c);
+            running_mean(&mut avg_recon, recon.model.net.params(), c);
+        }
         progress(it + 1);
         if (it + 1) % 50 == 0 || it + 1 == cfg.iterations {
             say(format!(
@@ -257,10 +274,29 @@ pub(crate) fn polish(
             ));
         }
     }
+    if cfg.average_last.is_some() {
+        wm.model.net.params_mut().copy_from_slice(&avg_wm);
+        recon.model.net.params_mut().copy_from_slice(&avg_recon);
+        say(format!(
+            "weights averaged over the last {} rollouts",
+            cfg.average_last.unwrap_or(0)
+        ));
+    }
     Ok(PolishReport {
         wm_gravity_h5: last50(&r2_wm),
         recon_gravity: last50(&r2_recon),
     })
+}
+
+/// `avg` ← the mean of `c` states given the mean of the first `c − 1` (`avg` starts empty).
+fn running_mean(avg: &mut Vec<f32>, x: &[f32], c: f32) {
+    if avg.is_empty() {
+        avg.extend_from_slice(x);
+        return;
+    }
+    for (a, &v) in avg.iter_mut().zip(x) {
+        *a += (v - *a) / c;
+    }
 }
 
 /// Mean of the finite values among the last 50.
@@ -296,6 +332,15 @@ mod tests {
     use super::*;
 
     #[test]
+    fn running_mean_by_hand() {
+        let mut avg = Vec::new();
+        for (c, x) in [[1.0f32, -2.0], [3.0, 0.0], [5.0, 8.0]].iter().enumerate() {
+            running_mean(&mut avg, x, (c + 1) as f32);
+        }
+        assert_eq!(avg, [3.0, 2.0]);
+    }
+
+    #[test]
     fn bad_arguments_are_errors() {
         let e = |a: &[&str]| crate::error_of(run, a);
         assert!(e(&[]).contains("--run"));
@@ -305,6 +350,8 @@ mod tests {
         assert!(e(&["--run", "a", "--out", "b", "--replay", "0"]).contains("--replay"));
         assert!(e(&["--run", "a", "--out", "b", "--lr-end", "1"]).contains("--lr-end"));
         assert!(e(&["--run", "a", "--out", "b", "--restart-every", "0"]).contains("--restart-every"));
+        let long = ["--run", "a", "--out", "b", "--iterations", "5", "--average-last", "6"];
+        assert!(e(&long).contains("--average-last"));
         assert!(e(&["--run", "a", "--out", "b", "--normalize-input"]).contains("needs --fresh"));
         assert!(e(&["--run", "/no/such/run", "--out", "b"]).contains("/no/such/run/config.toml"));
     }
