@@ -103,11 +103,6 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         "attitude from the projected-gravity forecast (appendix A), RMS error in degrees, t+1..t+{h}: pitch {:.2?}, roll {:.2?}; the targets' std: pitch {:.2}°, roll {:.2}°",
         att.pitch_rmse, att.roll_rmse, att.pitch_std, att.roll_std
     );
-    table.insert(
-        "attitude_deg".into(),
-        serde_json::json!({"pitch_rmse": att.pitch_rmse, "roll_rmse": att.roll_rmse,
-            "pitch_std": att.pitch_std, "roll_std": att.roll_std}),
-    );
     let actions = if noise > 0.0 {
         format!("mean + N(0, {noise}²)")
     } else {
@@ -133,7 +128,10 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             .with_context(|| format!("--dump: writing {}", path.display()))?;
         eprintln!("wrote {}", path.display());
     }
-    let json = serde_json::json!({"envs": envs, "steps": steps, "seed": seed, "actions": actions, "r_squared": table});
+    let attitude = serde_json::json!({"pitch_rmse": att.pitch_rmse, "roll_rmse": att.roll_rmse,
+        "pitch_std": att.pitch_std, "roll_std": att.roll_std});
+    let json = serde_json::json!({"envs": envs, "steps": steps, "seed": seed, "actions": actions, "r_squared": table,
+        "attitude_error_deg": attitude});
     let path = dir.join("wm_eval.json");
     atomic_write(&path, serde_json::to_string_pretty(&json)?.as_bytes())?;
     eprintln!("wrote {}", path.display());
