@@ -274,13 +274,10 @@ pub(crate) fn polish(
             ));
         }
     }
-    if cfg.average_last.is_some() {
+    if let Some(k) = cfg.average_last {
         wm.model.net.params_mut().copy_from_slice(&avg_wm);
         recon.model.net.params_mut().copy_from_slice(&avg_recon);
-        say(format!(
-            "weights averaged over the last {} rollouts",
-            cfg.average_last.unwrap_or(0)
-        ));
+        say(format!("weights averaged over the last {k} rollouts"));
     }
     Ok(PolishReport {
         wm_gravity_h5: last50(&r2_wm),
