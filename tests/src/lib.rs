@@ -8,7 +8,21 @@ pub mod layering {
     /// For each locowm crate: the locowm crates it may depend on, and external crates it
     /// must never depend on (the learning stack for sim, the robot stack for nn, …).
     pub const RULES: &[(&str, &[&str], &[&str])] = &[
-        ("locowm-sim", &[], &["faer", "safetensors", "pulp"]),
+        (
+            "locowm-spec",
+            &[],
+            &[
+                "rapier3d",
+                "rapier3d-urdf",
+                "urdf-rs",
+                "faer",
+                "safetensors",
+                "pulp",
+                "mcap",
+                "clarabel",
+            ],
+        ),
+        ("locowm-sim", &["locowm-spec"], &["faer", "safetensors", "pulp"]),
         (
             "locowm-nn",
             &[],
@@ -26,17 +40,30 @@ pub mod layering {
         ),
         (
             "locowm-adapter",
-            &["locowm-nn", "locowm-wm", "locowm-ppo"],
+            &["locowm-nn", "locowm-wm", "locowm-spec"],
             &["rapier3d", "rapier3d-urdf", "urdf-rs", "faer"],
         ),
         (
             "locowm-eval",
-            &["locowm-sim", "locowm-adapter", "locowm-wm", "locowm-nn", "locowm-ppo"],
+            &["locowm-sim", "locowm-adapter", "locowm-wm", "locowm-nn", "locowm-spec"],
+            &["faer"],
+        ),
+        (
+            "locowm-train",
+            &[
+                "locowm-sim",
+                "locowm-nn",
+                "locowm-ppo",
+                "locowm-wm",
+                "locowm-adapter",
+                "locowm-eval",
+                "locowm-spec",
+            ],
             &["faer"],
         ),
         (
             "locowm-deploy",
-            &["locowm-nn", "locowm-wm", "locowm-adapter"],
+            &["locowm-nn", "locowm-wm", "locowm-adapter", "locowm-spec"],
             &["rapier3d", "rapier3d-urdf", "urdf-rs", "faer"],
         ),
     ];

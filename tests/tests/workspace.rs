@@ -97,3 +97,13 @@ fn the_world_model_consumer_depends_on_locowm_wm_alone() {
         "wm-consumer must depend on locowm-wm only"
     );
 }
+
+/// The widths are spelled once (locowm-spec); locowm-wm keeps its own substate width so it
+/// can be used alone, and the simulator re-exports the spec's.
+#[test]
+fn shared_widths_agree() {
+    assert_eq!(locowm_wm::SUBSTATE_DIM, locowm_spec::SUBSTATE);
+    assert_eq!(locowm_sim::WM_TARGET, locowm_spec::SUBSTATE);
+    assert_eq!(locowm_sim::POLICY_OBS, locowm_spec::POLICY_OBS);
+    assert_eq!(locowm_sim::JOINTS, locowm_spec::JOINTS);
+}

@@ -316,7 +316,7 @@ fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {
             let t = Instant::now();
             let mut r = runner(&run, seed);
             let total = run.env_steps.div_ceil((run.envs * run.ppo.steps_per_env) as u64);
-            let bar = locowm_ppo::progress_bar(total, 0);
+            let bar = crate::progress::bar(total, 0, "iterations");
             while r.env_steps < run.env_steps {
                 let log = r.iterate();
                 bar.set_position(r.iteration);

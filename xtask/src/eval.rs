@@ -1,20 +1,16 @@
-//! `cargo xtask eval --suite terrain|success --controller <dir> [--controller <label>=<dir> …]
-//! [--trials N] [--seed S] --out <dir>`: runs a protocol of locowm-eval on one or more
-//! controllers and writes metrics.json, metrics.csv, table.md and table.tex.
+//! `cargo xtask eval --suite terrain|success|flat --controller <dir> [--controller
+//! <label>=<dir> …] [--trials N] [--seed S] [--no-verify] --out <dir>`: one suite of
+//! locowm-eval on one or more controllers (`locowm_eval::suite::run_suite`), writing
+//! metrics.json, metrics.csv, table.md and table.tex.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use locowm_eval::checkpoint::load_controller;
-use locowm_eval::protocol::{EvalOptions, run_flat, run_leveling, run_success};
-use locowm_eval::report::{
-    MethodTrials, Report, flat_csv, flat_latex, flat_markdown, leveling_csv, leveling_latex, leveling_markdown,
-    leveling_rows, success_csv, success_latex, success_markdown, success_rows,
-};
-use locowm_nn::atomic_write;
+use locowm_eval::checkpoint::{LoadedController, Verify, load_controller};
+use locowm_eval::protocol::{EvalOptions, MAX_TRIALS};
+use locowm_eval::report::Suite;
+use locowm_eval::suite::run_suite;
 use locowm_sim::{RobotModel, default_urdf};
-use serde::Serialize;
 
 use crate::Flags;
 
@@ -26,75 +22,13 @@ fn parse_controller(arg: &str) -> (Option<String>, PathBuf) {
     }
 }
 
-fn bar(total: u64, label: &str) -> indicatif::ProgressBar {
-    let b = indicatif::ProgressBar::new(total);
-    b.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>16} {bar:30} {pos}/{len}  {elapsed_precise}<{eta_precise}")
-            .expect("static template"),
-    );
-    b.set_message(label.to_string());
-    b
-}
-
-fn write_all<T: Serialize>(
-    out: &Path,
-    report: &Report<T>,
-    rows: serde_json::Value,
-    csv: &str,
-    md: &str,
-    tex: &str,
-) -> Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let json = serde_json::json!({"report": report, "aggregate": rows});
-    atomic_write(
-        &out.join("metrics.json"),
-        serde_json::to_string_pretty(&json)?.as_bytes(),
-    )?;
-    atomic_write(&out.join("metrics.csv"), csv.as_bytes())?;
-    atomic_write(&out.join("table.md"), md.as_bytes())?;
-    atomic_write(&out.join("table.tex"), tex.as_bytes())?;
-    Ok(())
-}
-
-/// The signature shared by the protocols.
-type Protocol<T> = fn(
-    &mut dyn locowm_adapter::Controller,
-    RobotModel,
-    &EvalOptions,
-    &mut dyn FnMut(usize, usize),
-) -> std::result::Result<Vec<T>, String>;
-
-/// Runs `protocol` on every loaded controller, one progress bar each.
-fn run_methods<T>(
-    loaded: &mut [locowm_eval::checkpoint::LoadedController],
-    model: &RobotModel,
-    opts: &EvalOptions,
-    protocol: Protocol<T>,
-) -> Result<Vec<MethodTrials<T>>> {
-    let mut methods = Vec::new();
-    for c in loaded {
-        let b = bar(0, &c.label);
-        let trials = protocol(c.controller.as_mut(), model.clone(), opts, &mut |done, total| {
-            b.set_length(total as u64);
-            b.set_position(done as u64);
-        })
-        .map_err(|e| anyhow::anyhow!("{}: {e}", c.dir.display()))?;
-        b.finish();
-        methods.push(MethodTrials {
-            label: c.label.clone(),
-            checkpoint: c.dir.display().to_string(),
-            trials,
-        });
-    }
-    Ok(methods)
-}
-
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
-    let suite = flags.value("--suite")?.context("--suite terrain|success is required")?;
-    if !["terrain", "success", "flat"].contains(&suite.as_str()) {
-        bail!("--suite {suite:?}: expected terrain, success or flat");
-    }
+    let suite: Suite = flags
+        .value("--suite")?
+        .context("--suite terrain|success|flat is required")?
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--suite {e}"))?;
     let mut controllers = Vec::new();
     while let Some(c) = flags.value("--controller")? {
         controllers.push(parse_controller(&c));
@@ -104,10 +38,15 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     }
     let defaults = EvalOptions::default();
     let trials: usize = flags.parsed("--trials")?.unwrap_or(defaults.trials);
-    if trials == 0 {
-        bail!("--trials must be at least 1");
+    if !(1..=MAX_TRIALS).contains(&trials) {
+        bail!("--trials must be 1..={MAX_TRIALS}, got {trials}");
     }
     let seed: u64 = flags.parsed("--seed")?.unwrap_or(defaults.seed);
+    let verify = if flags.switch("--no-verify") {
+        Verify::Skip
+    } else {
+        Verify::Manifest
+    };
     let out = PathBuf::from(flags.value("--out")?.context("--out <dir> is required")?);
     flags.finish()?;
     let opts = EvalOptions {
@@ -115,75 +54,54 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         seed,
         ..defaults
     };
-    // Load every checkpoint before running anything, so a bad one fails fast.
+    let mut loaded = load_all(&controllers, verify)?;
+    let md = evaluate(suite, &mut loaded, &opts, &out)?;
+    println!("{md}");
+    Ok(())
+}
+
+/// Loads every checkpoint before running anything, so a bad one fails fast.
+pub(crate) fn load_all(controllers: &[(Option<String>, PathBuf)], verify: Verify) -> Result<Vec<LoadedController>> {
     let mut loaded = Vec::new();
-    for (label, dir) in &controllers {
-        let mut c = load_controller(dir)?;
+    for (label, dir) in controllers {
+        let mut c = load_controller(dir, verify)?;
         if let Some(l) = label {
             c.label = l.clone();
         }
         loaded.push(c);
     }
+    Ok(loaded)
+}
+
+/// Runs `suite` on `loaded` with a progress bar per method; returns the Markdown table.
+pub(crate) fn evaluate(
+    suite: Suite,
+    loaded: &mut [LoadedController],
+    opts: &EvalOptions,
+    out: &Path,
+) -> Result<String> {
     let model = RobotModel::load(&default_urdf())?;
-    let t0 = Instant::now();
-    if suite == "terrain" || suite == "flat" {
-        let protocol: Protocol<_> = if suite == "flat" { run_flat } else { run_leveling };
-        let methods = run_methods(&mut loaded, &model, &opts, protocol)?;
-        let report = Report {
-            suite,
-            options: opts,
-            wall_s: t0.elapsed().as_secs_f32(),
-            methods,
-        };
-        if report.suite == "flat" {
-            let md = flat_markdown(&report);
-            write_all(
-                &out,
-                &report,
-                serde_json::json!({}),
-                &flat_csv(&report),
-                &md,
-                &flat_latex(&report),
-            )?;
-            println!("{md}");
-        } else {
-            let (per_terrain, per_condition) = leveling_rows(&report);
-            let md = leveling_markdown(&report);
-            write_all(
-                &out,
-                &report,
-                serde_json::json!({"per_terrain": per_terrain, "per_condition": per_condition}),
-                &leveling_csv(&report),
-                &md,
-                &leveling_latex(&report),
-            )?;
-            println!("{md}");
+    let mut bar: Option<(String, indicatif::ProgressBar)> = None;
+    let done = run_suite(suite, loaded, &model, opts, out, &mut |label, done, total| {
+        if bar.as_ref().is_none_or(|(l, _)| l != label) {
+            if let Some((_, b)) = bar.take() {
+                b.finish();
+            }
+            bar = Some((label.to_string(), crate::progress::bar(total as u64, 0, label)));
         }
-    } else {
-        let methods = run_methods(&mut loaded, &model, &opts, run_success)?;
-        let report = Report {
-            suite,
-            options: opts,
-            wall_s: t0.elapsed().as_secs_f32(),
-            methods,
-        };
-        let md = success_markdown(&report);
-        write_all(
-            &out,
-            &report,
-            serde_json::json!({"per_terrain": success_rows(&report)}),
-            &success_csv(&report),
-            &md,
-            &success_latex(&report),
-        )?;
-        println!("{md}");
+        if let Some((_, b)) = &bar {
+            b.set_position(done as u64);
+        }
+    })?;
+    if let Some((_, b)) = bar {
+        b.finish();
     }
     eprintln!(
         "wrote {}/metrics.json, metrics.csv, table.md, table.tex in {:.1} s",
         out.display(),
-        t0.elapsed().as_secs_f32()
+        done.wall_s
     );
-    Ok(())
+    Ok(done.markdown)
 }
 
 #[cfg(test)]
@@ -206,20 +124,30 @@ mod tests {
         assert!(e(&[]).contains("--suite"));
         assert!(e(&["--suite", "moon"]).contains("expected terrain, success or flat"));
         assert!(e(&["--suite", "terrain"]).contains("--controller"));
-        assert!(e(&["--suite", "terrain", "--controller", "x", "--trials", "0", "--out", "o"]).contains("at least 1"));
-        assert!(
-            e(&[
-                "--suite",
-                "terrain",
-                "--controller",
-                "x",
-                "--trials",
-                "many",
-                "--out",
-                "o"
-            ])
-            .contains("--trials")
-        );
+        let zero = ["--suite", "terrain", "--controller", "x", "--trials", "0", "--out", "o"];
+        assert!(e(&zero).contains("--trials must be 1..=256"));
+        let huge = [
+            "--suite",
+            "terrain",
+            "--controller",
+            "x",
+            "--trials",
+            "100000000",
+            "--out",
+            "o",
+        ];
+        assert!(e(&huge).contains("--trials must be 1..=256"));
+        let many = [
+            "--suite",
+            "terrain",
+            "--controller",
+            "x",
+            "--trials",
+            "many",
+            "--out",
+            "o",
+        ];
+        assert!(e(&many).contains("--trials"));
         let missing = e(&["--suite", "terrain", "--controller", "/no/such/ckpt", "--out", "o"]);
         assert!(
             missing.contains("/no/such/ckpt") && missing.contains("actor.safetensors"),

@@ -1,11 +1,16 @@
-//! `cargo xtask`: the project's automation, one binary with subcommands.
+//! `cargo xtask`: the project's automation, one binary with subcommands. It is flags,
+//! progress bars and calls: the work is done in the library crates (locowm-train,
+//! locowm-eval, …).
 //!
-//! Heavy subcommands (benchmarks, training) re-run themselves in the release profile, so
-//! `cargo xtask` stays a quick dev build for `ci` while numbers come from optimised code.
+//! The alias in `.cargo/config.toml` builds it in the release profile, so the main job builds
+//! the workspace once and its numbers come from optimised code; `ci` then runs the tests in
+//! the dev profile.
 
 mod bench;
 mod ci;
 mod eval;
+mod paths;
+mod progress;
 mod reproduce;
 mod rollout;
 mod train;
@@ -38,9 +43,10 @@ commands:
              [--iterations N]
                       Stage 1: PPO base policy on the Go2-W simulator, with the world model
                       (H = 5) and the Recon model trained on the same rollouts; run directory
-                      with config, git revision, CSV log, checkpoints and a sha256 manifest
+                      with config, git revision, CSV and MCAP logs, the learning curve (PNG,
+                      SVG), checkpoint/ and best/ each swapped in whole with a sha256 manifest
   eval --suite terrain|success|flat --controller <dir> [--controller <label>=<dir> ...]
-       [--trials N] [--seed S] --out <dir>
+       [--trials N] [--seed S] [--no-verify] --out <dir>
                       terrain leveling (16 evaluation lanes), payload success (success
                       track) or the flat-ground ramp drive, for each controller; writes metrics.json, metrics.csv, table.md
                       and a LaTeX booktabs table.tex laid out like the paper's Table 1
@@ -52,7 +58,7 @@ commands:
   train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR] [--seed S] [--balance] [--fresh [--normalize-input]]
                       continue training a Stage-1 run's world model and Recon model on fresh
                       rollouts of its frozen base policy (mean action + noise); new checkpoint
-  eval-wm --run <dir> [--envs N] [--steps N] [--seed S]
+  eval-wm --run <dir> [--envs N] [--steps N] [--seed S] [--action-noise STD] [--dump FILE]
                       the frozen world model and Recon model of a Stage-1 run on fresh
                       rollouts of its base policy: R² per forecast step and substate group
   rollout --scenario <file.toml> --out <file.mcap>
@@ -77,53 +83,19 @@ fn run() -> Result<()> {
     let rest = &args[1..];
     match cmd.as_str() {
         "ci" => ci::run(rest),
-        "bench" => {
-            release_or_reexec(&args)?;
-            bench::run(rest)
-        }
-        "train-stage1" => {
-            release_or_reexec(&args)?;
-            train::run(rest)
-        }
-        "eval" => {
-            release_or_reexec(&args)?;
-            eval::run(rest)
-        }
-        "reproduce-tables" => {
-            release_or_reexec(&args)?;
-            reproduce::run(rest)
-        }
-        "train-wm" => {
-            release_or_reexec(&args)?;
-            train_wm::run(rest)
-        }
-        "eval-wm" => {
-            release_or_reexec(&args)?;
-            wm_eval::run(rest)
-        }
-        "rollout" => {
-            release_or_reexec(&args)?;
-            rollout::run(rest)
-        }
+        "bench" => bench::run(rest),
+        "train-stage1" => train::run(rest),
+        "eval" => eval::run(rest),
+        "reproduce-tables" => reproduce::run(rest),
+        "train-wm" => train_wm::run(rest),
+        "eval-wm" => wm_eval::run(rest),
+        "rollout" => rollout::run(rest),
         "help" | "--help" | "-h" => {
             print!("{HELP}");
             Ok(())
         }
         other => bail!("unknown command {other:?}; run `cargo xtask` for the list"),
     }
-}
-
-/// In a debug build, re-runs this exact command with `cargo run --release` and exits with
-/// its status; in a release build, returns and lets the command run.
-fn release_or_reexec(args: &[String]) -> Result<()> {
-    if !cfg!(debug_assertions) {
-        return Ok(());
-    }
-    let status = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
-        .args(["run", "--quiet", "--release", "--package", "xtask", "--"])
-        .args(args)
-        .status()?;
-    std::process::exit(status.code().unwrap_or(1));
 }
 
 /// The error message of a subcommand run with `args` (tests of argument checking).

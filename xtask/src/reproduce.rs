@@ -2,9 +2,12 @@
 //! evaluation suite on every committed checkpoint under `assets/checkpoints/`, or, with
 //! `--train`, on a Stage-1 run trained (or resumed) first.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Result, bail};
+use locowm_eval::checkpoint::Verify;
+use locowm_eval::protocol::EvalOptions;
+use locowm_eval::report::Suite;
 
 use crate::Flags;
 
@@ -18,45 +21,31 @@ const METHODS: [(&str, &str); 6] = [
     ("WM-QP", "wmqp"),
 ];
 
-fn checkpoints_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/checkpoints")
-}
+/// The run directory `--train` trains in (and resumes).
+const TRAIN_RUN: &str = "runs/reproduce-stage1";
 
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
     let trials: usize = flags.parsed("--trials")?.unwrap_or(16);
     let out = PathBuf::from(flags.value("--out")?.unwrap_or_else(|| "results".into()));
     let train = flags.switch("--train");
-    let config = flags.value("--config")?;
+    let config = flags.value("--config")?.map(PathBuf::from);
     flags.finish()?;
     if config.is_some() && !train {
         bail!("--config only applies with --train");
     }
-    let mut dirs: Vec<(String, PathBuf)> = Vec::new();
+    let mut dirs: Vec<(Option<String>, PathBuf)> = Vec::new();
     if train {
-        let config = config.unwrap_or_else(|| "configs/stage1-quick.toml".into());
-        let run_dir = PathBuf::from("runs/reproduce-stage1");
-        let mut targs = vec![
-            "--config".to_string(),
-            config,
-            "--out".into(),
-            run_dir.display().to_string(),
-        ];
-        if run_dir.join("checkpoint.safetensors").exists() {
+        let config = crate::paths::resolve(&config.unwrap_or_else(|| crate::train::QUICK_PROFILE.into()))?;
+        let run_dir = PathBuf::from(TRAIN_RUN);
+        let resume = run_dir.join("checkpoint").is_dir();
+        if resume {
             eprintln!("resuming the Stage-1 run in {}", run_dir.display());
-            targs.push("--resume".into());
         }
-        crate::train::run(&targs)?;
-        // with `[select]` in the profile the run keeps its selected policy in best/
-        let best = run_dir.join("best");
-        let chosen = if best.join("actor.safetensors").exists() {
-            best
-        } else {
-            run_dir
-        };
-        dirs.push(("Base Policy".into(), chosen));
+        let best = crate::train::train(&config, &run_dir, resume, None)?;
+        dirs.push((Some("Base Policy".into()), best));
     }
-    let root = checkpoints_root();
+    let root = crate::paths::root().join("assets/checkpoints");
     let mut missing = Vec::new();
     for (label, sub) in METHODS {
         if train && label == "Base Policy" {
@@ -64,7 +53,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
         let d = root.join(sub);
         if d.join("actor.safetensors").exists() {
-            dirs.push((label.into(), d));
+            dirs.push((Some(label.into()), d));
         } else {
             missing.push(label);
         }
@@ -82,20 +71,15 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             missing.join(", ")
         );
     }
-    for suite in ["terrain", "success", "flat"] {
-        let mut eargs = vec!["--suite".to_string(), suite.into()];
-        for (label, d) in &dirs {
-            eargs.push("--controller".into());
-            eargs.push(format!("{label}={}", d.display()));
-        }
-        eargs.extend([
-            "--trials".into(),
-            trials.to_string(),
-            "--out".into(),
-            out.join(suite).display().to_string(),
-        ]);
+    let mut loaded = crate::eval::load_all(&dirs, Verify::Manifest)?;
+    let opts = EvalOptions {
+        trials,
+        ..EvalOptions::default()
+    };
+    for suite in Suite::ALL {
         eprintln!("== suite {suite}");
-        crate::eval::run(&eargs)?;
+        let md = crate::eval::evaluate(suite, &mut loaded, &opts, &out.join(suite.name()))?;
+        println!("{md}");
     }
     eprintln!(
         "tables: {0}/terrain/table.md|tex, {0}/success/table.md|tex, {0}/flat/table.md|tex",

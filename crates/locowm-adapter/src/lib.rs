@@ -6,10 +6,16 @@
 //! which composes a frozen base policy π_b, a [`SubstatePredictor`] f and an adapter π_r
 //! into `a = a_b + π_r(o, a_b, f(o, a_b))`.
 //!
-//! It depends on locowm-nn and locowm-wm; it knows nothing of the simulator. The PPO
-//! training of the adapter (through locowm-ppo) and the React / Recon / WM-QP variants are
+//! [`checkpoint`] is the one place a checkpoint directory is read: the typed, sha256-checked
+//! [`checkpoint::Manifest`] and [`checkpoint::load_controller`] with its width checks, shared
+//! by training, evaluation and deployment.
+//!
+//! It depends on locowm-nn, locowm-wm and locowm-spec; it knows nothing of the simulator or
+//! of training. The PPO training of the adapter and the React / Recon / WM-QP variants are
 //! not here yet.
 #![warn(missing_docs)]
+
+pub mod checkpoint;
 
 use locowm_nn::{Mlp, MlpWorkspace, Parallelism};
 use locowm_wm::SubstatePredictor;

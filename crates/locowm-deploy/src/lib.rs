@@ -2,9 +2,10 @@
 //!
 //! It owns what inference on the robot needs and nothing else: loading frozen weights and
 //! one allocation-free, single-threaded forward per control tick ([`FrozenPolicy`]). It
-//! depends on locowm-nn, locowm-wm and locowm-adapter — never on the simulator, PPO or
-//! evaluation. The deploy message format and the composite (base + world model + adapter)
-//! loader are not here yet.
+//! depends on locowm-nn alone today (the layering allows locowm-wm, locowm-adapter and
+//! locowm-spec for the composed controller) — never on the simulator, PPO or evaluation.
+//! The deploy message format and the composite (base + world model + adapter) runtime are
+//! not here yet.
 #![warn(missing_docs)]
 
 use std::path::Path;

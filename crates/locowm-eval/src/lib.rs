@@ -6,14 +6,15 @@
 //!   success track, for any [`locowm_adapter::Controller`].
 //! - [`report`]: aggregation and the tables (Markdown, LaTeX booktabs like the paper's
 //!   Table 1, CSV; JSON through serde).
+//! - [`suite`]: one suite on several controllers, written out (JSON, CSV, Markdown, LaTeX).
 //! - [`checkpoint`]: loading a controller from a checkpoint directory, verified against its
-//!   manifest.
-//! - [`sim_env`]: the glue that lets PPO train on the simulator. This is the lowest crate
-//!   that knows both, so it lives here.
+//!   manifest (re-exported from `locowm_adapter::checkpoint`, the one loader).
+//!
+//! It knows nothing of training: PPO and the simulator's PPO interface live in locowm-train.
 #![warn(missing_docs)]
 
-pub mod checkpoint;
+pub use locowm_adapter::checkpoint;
 pub mod metrics;
 pub mod protocol;
 pub mod report;
-pub mod sim_env;
+pub mod suite;

@@ -6,6 +6,7 @@
 use locowm_adapter::Controller;
 use locowm_sim::commands::CommandProfile;
 use locowm_sim::{EnvConfig, Go2wVecEnv, PayloadConfig, Randomization, RobotModel, Task, TerrainChoice};
+use locowm_spec::{ACTIONS, POLICY_OBS};
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::{Running, roll_pitch};
@@ -135,15 +136,58 @@ fn eval_env(terrain: TerrainChoice, episode_s: f32, model: RobotModel, n: usize)
     Go2wVecEnv::new(cfg, model, n)
 }
 
-fn check_controller(c: &dyn Controller) -> Result<(), String> {
-    if c.obs_dim() != locowm_sim::POLICY_OBS || c.action_dim() != locowm_sim::ACTIONS {
-        return Err(format!(
-            "controller: expected {}→{} (policy observation → actions), got {}→{}",
-            locowm_sim::POLICY_OBS,
-            locowm_sim::ACTIONS,
-            c.obs_dim(),
-            c.action_dim()
-        ));
+/// Most trials one protocol runs per condition (each trial is a robot with its own world).
+pub const MAX_TRIALS: usize = 256;
+
+/// Why a protocol cannot run.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum EvalError {
+    /// The controller does not map the policy observation to the actions.
+    #[error("controller: expected {POLICY_OBS}→{ACTIONS} (policy observation → actions), got {obs}→{actions}")]
+    ControllerWidth {
+        /// Its observation width.
+        obs: usize,
+        /// Its action width.
+        actions: usize,
+    },
+    /// `trials` is out of range.
+    #[error("trials: must be 1..={MAX_TRIALS} per condition, got {0}")]
+    Trials(usize),
+    /// A speed or ramp that is not a finite number in range.
+    #[error("{field}: {value} is out of range ({range})")]
+    Option {
+        /// `speed` or `ramp_s`.
+        field: &'static str,
+        /// The value given.
+        value: f32,
+        /// What is allowed.
+        range: &'static str,
+    },
+}
+
+fn check(c: &dyn Controller, opts: &EvalOptions) -> Result<(), EvalError> {
+    if c.obs_dim() != POLICY_OBS || c.action_dim() != ACTIONS {
+        return Err(EvalError::ControllerWidth {
+            obs: c.obs_dim(),
+            actions: c.action_dim(),
+        });
+    }
+    if !(1..=MAX_TRIALS).contains(&opts.trials) {
+        return Err(EvalError::Trials(opts.trials));
+    }
+    if !(opts.speed.is_finite() && opts.speed.abs() <= 3.0) {
+        return Err(EvalError::Option {
+            field: "speed",
+            value: opts.speed,
+            range: "[−3, 3] m/s",
+        });
+    }
+    if !(opts.ramp_s.is_finite() && (0.0..=30.0).contains(&opts.ramp_s)) {
+        return Err(EvalError::Option {
+            field: "ramp_s",
+            value: opts.ramp_s,
+            range: "[0, 30] s",
+        });
     }
     Ok(())
 }
@@ -157,7 +201,7 @@ pub fn run_leveling(
     model: RobotModel,
     opts: &EvalOptions,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<Vec<LevelingTrial>, String> {
+) -> Result<Vec<LevelingTrial>, EvalError> {
     run_drive(controller, model, opts, TerrainChoice::EvalLanes, CONDITIONS, progress)
 }
 
@@ -169,7 +213,7 @@ pub fn run_flat(
     model: RobotModel,
     opts: &EvalOptions,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<Vec<LevelingTrial>, String> {
+) -> Result<Vec<LevelingTrial>, EvalError> {
     run_drive(controller, model, opts, TerrainChoice::Flat, 1, progress)
 }
 
@@ -180,11 +224,8 @@ fn run_drive(
     terrain: TerrainChoice,
     conditions: usize,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<Vec<LevelingTrial>, String> {
-    check_controller(controller)?;
-    if opts.trials == 0 {
-        return Err("trials: must be at least 1".into());
-    }
+) -> Result<Vec<LevelingTrial>, EvalError> {
+    check(controller, opts)?;
     let gated = terrain != TerrainChoice::Flat;
     let n = conditions * opts.trials;
     let mut env = eval_env(terrain, 60.0, model, n);
@@ -303,11 +344,8 @@ pub fn run_success(
     model: RobotModel,
     opts: &EvalOptions,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<Vec<SuccessTrial>, String> {
-    check_controller(controller)?;
-    if opts.trials == 0 {
-        return Err("trials: must be at least 1".into());
-    }
+) -> Result<Vec<SuccessTrial>, EvalError> {
+    check(controller, opts)?;
     let n = CONDITIONS * opts.trials;
     let mut env = eval_env(TerrainChoice::SuccessTrack, SUCCESS_TIMEOUT_S, model, n);
     let dt = env.config().control_dt();

@@ -23,11 +23,53 @@ pub struct MethodTrials<T> {
     pub trials: Vec<T>,
 }
 
+/// The evaluation suites.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Suite {
+    /// Terrain leveling on the 16 evaluation lanes.
+    Terrain,
+    /// Payload success on the success track.
+    Success,
+    /// The ramp-and-hold drive on flat ground.
+    Flat,
+}
+
+impl Suite {
+    /// Every suite, in the order `reproduce-tables` runs them.
+    pub const ALL: [Suite; 3] = [Suite::Terrain, Suite::Success, Suite::Flat];
+
+    /// Its name on the command line and in file paths.
+    pub fn name(self) -> &'static str {
+        match self {
+            Suite::Terrain => "terrain",
+            Suite::Success => "success",
+            Suite::Flat => "flat",
+        }
+    }
+}
+
+impl std::str::FromStr for Suite {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Suite::ALL
+            .into_iter()
+            .find(|v| v.name() == s)
+            .ok_or_else(|| format!("{s:?}: expected terrain, success or flat"))
+    }
+}
+
+impl std::fmt::Display for Suite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Everything one `eval` run measured: the raw trials per method.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Report<T> {
-    /// "terrain" or "success".
-    pub suite: String,
+    /// Which suite.
+    pub suite: Suite,
     /// The protocol settings.
     pub options: EvalOptions,
     /// Wall time of the whole run, s.

@@ -4,13 +4,13 @@
 use std::path::{Path, PathBuf};
 
 use locowm_adapter::Controller;
-use locowm_eval::checkpoint::load_controller;
+use locowm_eval::checkpoint::{Manifest, Verify, load_controller};
 use locowm_eval::protocol::{
-    EvalOptions, LevelingTrial, SuccessOutcome, SuccessTrial, run_flat, run_leveling, run_success,
+    EvalError, EvalOptions, LevelingTrial, SuccessOutcome, SuccessTrial, run_flat, run_leveling, run_success,
 };
 use locowm_eval::report::{
-    MethodTrials, Report, leveling_csv, leveling_latex, leveling_markdown, leveling_rows, success_csv, success_latex,
-    success_markdown,
+    MethodTrials, Report, Suite, leveling_csv, leveling_latex, leveling_markdown, leveling_rows, success_csv,
+    success_latex, success_markdown,
 };
 use locowm_nn::{Mlp, MlpConfig, Rng, SeedableRng};
 use locowm_sim::{RobotModel, default_urdf};
@@ -76,7 +76,7 @@ fn leveling_smoke_with_a_standing_robot() {
         }
     }
     let report = Report {
-        suite: "terrain".into(),
+        suite: Suite::Terrain,
         options: one_trial(),
         wall_s: 0.0,
         methods: vec![MethodTrials {
@@ -139,8 +139,21 @@ fn mismatched_controllers_are_rejected() {
         fn act(&mut self, _: &[f32], _: usize, _: &mut [f32]) {}
     }
     let model = RobotModel::load(&default_urdf()).unwrap();
-    let e = run_leveling(&mut Wrong, model, &one_trial(), &mut |_, _| {}).unwrap_err();
-    assert!(e.contains("expected 262→16"), "{e}");
+    let e = run_leveling(&mut Wrong, model.clone(), &one_trial(), &mut |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains("expected 262→16"), "{e}");
+    // issue 19, item 8: an absurd trial count is refused before anything is allocated
+    let many = EvalOptions {
+        trials: 100_000_000,
+        ..one_trial()
+    };
+    let e = run_success(&mut Stand, model.clone(), &many, &mut |_, _| {}).unwrap_err();
+    assert_eq!(e, EvalError::Trials(100_000_000));
+    let nan = EvalOptions {
+        speed: f32::NAN,
+        ..one_trial()
+    };
+    let e = run_flat(&mut Stand, model, &nan, &mut |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains("speed"), "{e}");
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -152,43 +165,73 @@ fn tmp(name: &str) -> PathBuf {
 
 #[test]
 fn checkpoint_directories_are_checked() {
-    let e = load_controller(Path::new("/nonexistent/ckpt")).unwrap_err().to_string();
+    let load = |d: &Path| load_controller(d, Verify::Manifest);
+    let e = load(Path::new("/nonexistent/ckpt")).unwrap_err().to_string();
     assert!(
         e.contains("/nonexistent/ckpt") && e.contains("actor.safetensors"),
         "{e}"
     );
 
+    // issue 19, item 5: no manifest is an error unless verification is skipped on purpose
     let d = tmp("ckpt");
-    let e = load_controller(&d).unwrap_err().to_string();
+    let e = load(&d).unwrap_err().to_string();
+    assert!(e.contains("manifest.json") && e.contains("--no-verify"), "{e}");
+    let e = load_controller(&d, Verify::Skip).unwrap_err().to_string();
     assert!(e.contains("actor.safetensors") && e.contains("missing"), "{e}");
 
     let mut rng = Rng::seed_from_u64(0);
     Mlp::new(&MlpConfig::new(&[10, 8, 16]), &mut rng)
         .save(&d.join("actor.safetensors"))
         .unwrap();
-    let e = load_controller(&d).unwrap_err().to_string();
+    let e = load_controller(&d, Verify::Skip).unwrap_err().to_string();
     assert!(e.contains("expected a 262→16 network, found 10→16"), "{e}");
 
     Mlp::new(&MlpConfig::new(&[262, 8, 16]), &mut rng)
         .save(&d.join("actor.safetensors"))
         .unwrap();
-    let c = load_controller(&d).unwrap();
-    assert_eq!(c.label, "Base Policy");
+    assert_eq!(load_controller(&d, Verify::Skip).unwrap().label, "Base Policy");
+    // the manifest written by its one writer verifies
+    let mut m = Manifest {
+        method: Some("Mine".into()),
+        ..Manifest::default()
+    };
+    m.write(&d, &["actor.safetensors"]).unwrap();
+    assert_eq!(load(&d).unwrap().label, "Mine");
+    assert_eq!(Manifest::read(&d).unwrap(), m);
     std::fs::write(
         d.join("manifest.json"),
         r#"{"method": "Mine", "sha256": {"actor.safetensors": "00ff"}}"#,
     )
     .unwrap();
-    let e = load_controller(&d).unwrap_err().to_string();
+    let e = load(&d).unwrap_err().to_string();
     assert!(e.contains("sha256") && e.contains("expected 00ff"), "{e}");
-    std::fs::write(d.join("manifest.json"), r#"{"method": 3}"#).unwrap();
-    let e = load_controller(&d).unwrap_err().to_string();
-    assert!(e.contains("manifest.json: method"), "{e}");
-    std::fs::write(d.join("manifest.json"), r#"{"method": "Mine"}"#).unwrap();
-    assert_eq!(load_controller(&d).unwrap().label, "Mine");
+    std::fs::write(d.join("manifest.json"), r#"{"method": 3, "sha256": {}}"#).unwrap();
+    let e = load(&d).unwrap_err().to_string();
+    assert!(e.contains("manifest.json: json: method: invalid type"), "{e}");
+    // a file the manifest does not vouch for is refused
+    std::fs::write(d.join("manifest.json"), r#"{"method": "Mine", "sha256": {}}"#).unwrap();
+    let e = load(&d).unwrap_err().to_string();
+    assert!(
+        e.contains("sha256.actor.safetensors") && e.contains("not recorded"),
+        "{e}"
+    );
+    std::fs::write(d.join("manifest.json"), r#"{"sha256": {}, "metod": "x"}"#).unwrap();
+    let e = load(&d).unwrap_err().to_string();
+    assert!(e.contains("unknown field") && e.contains("metod"), "{e}");
     std::fs::write(d.join("manifest.json"), "{").unwrap();
-    let e = load_controller(&d).unwrap_err().to_string();
+    let e = load(&d).unwrap_err().to_string();
     assert!(e.contains("manifest.json: json"), "{e}");
+}
+
+/// The committed Stage-1 checkpoint loads through the typed manifest and verifies.
+#[test]
+fn the_committed_stage1_checkpoint_verifies() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/checkpoints/stage1");
+    let m = Manifest::read(&dir).unwrap();
+    m.verify_all(&dir).unwrap();
+    assert_eq!(m.iteration, Some(600));
+    assert!(m.selection.is_some() && m.world_model_polish.is_some());
+    assert_eq!(load_controller(&dir, Verify::Manifest).unwrap().label, "Base Policy");
 }
 
 /// Synthetic trials whose every value is known, for the table snapshots.
@@ -243,13 +286,13 @@ fn synthetic() -> (Report<LevelingTrial>, Report<SuccessTrial>) {
     };
     (
         Report {
-            suite: "terrain".into(),
+            suite: Suite::Terrain,
             options: opts.clone(),
             wall_s: 1.0,
             methods: vec![lev("A", 1.0), lev("B", 0.5), lev("C_&", 2.0)],
         },
         Report {
-            suite: "success".into(),
+            suite: Suite::Success,
             options: opts,
             wall_s: 1.0,
             methods: vec![suc("A", 0), suc("B", 1)],

@@ -5,10 +5,10 @@
 //! parameters, so linear layers sit at even indices). A file written by [`Mlp::save`]
 //! therefore loads with `Sequential(...).load_state_dict(safetensors.torch.load_file(p))`.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::Path;
 
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use safetensors::tensor::{Dtype, SafeTensors};
 
 use crate::error::NnError;
 use crate::mlp::{Mlp, MlpConfig};
@@ -36,21 +36,44 @@ pub struct TensorFile {
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
 /// crash leaves either the old file or the new one, never half of one.
+///
+/// Refuses to replace anything but a regular file (a device such as `/dev/full`, a folder, a
+/// symlink's target is followed), removes the temporary file when the write fails, and names
+/// the path in every error.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::io::Write;
+    let named = |e: std::io::Error, what: &Path| std::io::Error::new(e.kind(), format!("{}: {e}", what.display()));
+    if let Ok(meta) = std::fs::metadata(path)
+        && !meta.is_file()
+    {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!(
+                "{}: exists and is not a regular file; refusing to replace it",
+                path.display()
+            ),
+        ));
+    }
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir)?;
+    std::fs::create_dir_all(dir).map_err(|e| named(e, dir))?;
     let name = path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    {
+    let written = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
-        f.sync_all()?;
+        f.sync_all()
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(named(e, path));
     }
-    std::fs::rename(&tmp, path)
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        named(e, path)
+    })
 }
 
 impl TensorFile {
@@ -69,25 +92,42 @@ impl TensorFile {
         );
     }
 
-    /// Serialises to safetensors bytes (little-endian f32).
+    /// Serialises to safetensors bytes (little-endian f32). The bytes depend only on the
+    /// contents: the header lists `__metadata__` first, then the tensors, each in name order
+    /// (BTreeMap), with data in the same order, so a file's sha256 identifies its contents.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = self
-            .tensors
-            .iter()
-            .map(|(n, t)| {
-                (
-                    n.clone(),
-                    t.shape.clone(),
-                    t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                )
-            })
-            .collect();
-        let views: Vec<(String, TensorView<'_>)> = bytes
-            .iter()
-            .map(|(n, s, b)| (n.clone(), TensorView::new(Dtype::F32, s.clone(), b).unwrap()))
-            .collect();
-        let meta: HashMap<String, String> = self.metadata.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-        safetensors::serialize(views, Some(meta)).expect("serialising valid f32 tensors")
+        // written by hand, so the order does not hang on serde_json's map features
+        let q = |s: &str| serde_json::to_string(s).expect("a string");
+        let mut entries = Vec::with_capacity(self.tensors.len() + 1);
+        if !self.metadata.is_empty() {
+            let kv: Vec<String> = self
+                .metadata
+                .iter()
+                .map(|(k, v)| format!("{}:{}", q(k), q(v)))
+                .collect();
+            entries.push(format!("\"__metadata__\":{{{}}}", kv.join(",")));
+        }
+        let mut offset = 0usize;
+        for (name, t) in &self.tensors {
+            let end = offset + 4 * t.data.len();
+            let shape: Vec<String> = t.shape.iter().map(usize::to_string).collect();
+            entries.push(format!(
+                "{}:{{\"dtype\":\"F32\",\"shape\":[{}],\"data_offsets\":[{offset},{end}]}}",
+                q(name),
+                shape.join(",")
+            ));
+            offset = end;
+        }
+        // pad the header with spaces to a multiple of 8, as the format allows
+        let mut json = format!("{{{}}}", entries.join(",")).into_bytes();
+        json.resize(json.len().div_ceil(8) * 8, b' ');
+        let mut out = Vec::with_capacity(8 + json.len() + offset);
+        out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        out.extend_from_slice(&json);
+        for t in self.tensors.values() {
+            out.extend(t.data.iter().flat_map(|v| v.to_le_bytes()));
+        }
+        out
     }
 
     /// Writes the file atomically.
@@ -112,11 +152,18 @@ impl TensorFile {
                     format!("dtype {:?}, expected F32", view.dtype()),
                 ));
             }
-            let data = view
+            let data: Vec<f32> = view
                 .data()
                 .chunks_exact(4)
                 .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
                 .collect();
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                return Err(NnError::ckpt(
+                    path,
+                    &name,
+                    format!("non-finite value {} at flat index {i}", data[i]),
+                ));
+            }
             tensors.insert(
                 name,
                 Tensor {

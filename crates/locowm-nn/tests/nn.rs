@@ -227,6 +227,62 @@ fn malformed_files_are_rejected_with_the_field() {
     expect_err(&p, "2.weight");
 }
 
+/// Issue 19, item 3: the same contents give the same bytes however they were built, so a
+/// checkpoint's sha256 identifies it; the bytes are a valid safetensors file.
+#[test]
+fn issue_19_same_contents_same_bytes() {
+    let mut a = TensorFile::default();
+    let mut b = TensorFile::default();
+    let keys = ["zeta", "alpha", "format", "architecture", "iteration", "m"];
+    for k in keys {
+        a.metadata.insert(k.into(), format!("v-{k}"));
+    }
+    for k in keys.iter().rev() {
+        b.metadata.insert(k.to_string(), format!("v-{k}"));
+    }
+    a.insert("w", &[2, 2], &[1.0, 2.0, 3.0, 4.0]);
+    a.insert("b", &[3], &[5.0, 6.0, 7.0]);
+    b.insert("b", &[3], &[5.0, 6.0, 7.0]);
+    b.insert("w", &[2, 2], &[1.0, 2.0, 3.0, 4.0]);
+    let bytes = a.to_bytes();
+    assert_eq!(bytes, b.to_bytes());
+    // header: 8-byte length, JSON padded to a multiple of 8, metadata first
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    assert_eq!(n % 8, 0);
+    let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
+    assert!(
+        header.starts_with("{\"__metadata__\":{\"alpha\":\"v-alpha\""),
+        "{header}"
+    );
+    assert_eq!(bytes.len(), 8 + n + 7 * 4);
+    // the reference parser reads it, and so do we, bit for bit
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    assert_eq!(st.tensor("w").unwrap().shape(), &[2, 2]);
+    let back = TensorFile::from_bytes(Path::new("x"), &bytes).unwrap();
+    assert_eq!(back, a);
+    // metadata that needs escaping survives
+    let mut c = TensorFile::default();
+    c.metadata.insert("cfg".into(), "{\"a\": \"q\\\"uote\"}\n".into());
+    assert_eq!(TensorFile::from_bytes(Path::new("x"), &c.to_bytes()).unwrap(), c);
+}
+
+/// Issue 19, item 4: a weights file holding NaN or ±∞ is an error naming the tensor.
+#[test]
+fn issue_19_non_finite_weights_are_rejected() {
+    let m = net(&[4, 3, 2], 12);
+    let good = tmp("finite.safetensors");
+    m.save(&good).unwrap();
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let mut f = TensorFile::load(&good).unwrap();
+        f.tensors.get_mut("2.bias").unwrap().data[1] = bad;
+        let p = tmp("nonfinite.safetensors");
+        f.save(&p).unwrap();
+        expect_err(&p, "2.bias");
+        let e = Mlp::load(&p).unwrap_err().to_string();
+        assert!(e.contains("non-finite") && e.contains("nonfinite.safetensors"), "{e}");
+    }
+}
+
 /// Loads our file into `torch.nn.Sequential` and compares a forward pass to 1e-5.
 /// Runs only with `LOCOWM_PYTHON_TESTS=1`. `LOCOWM_PYTHON` picks an interpreter that has
 /// torch and safetensors; without it the test installs them from PyPI into `target/pyenv`
@@ -290,4 +346,87 @@ fn empty_batch_in_an_empty_workspace() {
     let mut g = vec![1.0f32; m.params().len()];
     m.backward(&[], 0, &mut ws, &[], &mut g, None, Parallelism::Seq);
     assert!(g.iter().all(|v| *v == 0.0), "no rows, no gradient");
+}
+
+/// Issue 19, item 6: `atomic_write` never replaces a device or a folder, leaves no temporary
+/// file behind, and names the path in its errors.
+#[test]
+fn issue_19_atomic_write_replaces_only_regular_files() {
+    use locowm_nn::atomic_write;
+    if Path::new("/dev/full").exists() {
+        let e = atomic_write(Path::new("/dev/full"), b"x").unwrap_err().to_string();
+        assert!(e.contains("/dev/full") && e.contains("not a regular file"), "{e}");
+        assert!(!Path::new("/dev/full").is_file(), "the device node was replaced");
+    }
+    let dir = tmp("aw-dir");
+    std::fs::create_dir_all(&dir).unwrap();
+    let e = atomic_write(&dir, b"x").unwrap_err().to_string();
+    assert!(e.contains("aw-dir"), "{e}");
+    assert!(dir.is_dir());
+    // a parent that is a file: the error names the path and nothing is left over
+    let file = tmp("aw-file");
+    atomic_write(&file, b"old").unwrap();
+    atomic_write(&file, b"new").unwrap();
+    assert_eq!(std::fs::read(&file).unwrap(), b"new");
+    let below = file.join("child");
+    let e = atomic_write(&below, b"x").unwrap_err().to_string();
+    assert!(e.contains("aw-file"), "{e}");
+    let parent = file.parent().unwrap();
+    let leftovers: Vec<_> = std::fs::read_dir(parent)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+/// Property-style (issue 19): two thousand corruptions of a weights file — header bytes
+/// changed, the length prefix altered, the file cut — load as an error naming the file or
+/// a tensor, or as a valid network; none panics.
+#[test]
+fn mutated_safetensors_never_panic() {
+    let m = net(&[6, 5, 3], 13);
+    let good = tmp("fuzz-good.safetensors");
+    m.save(&good).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let header = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize + 8;
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = |n: usize| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % n.max(1) as u64) as usize
+    };
+    let p = tmp("fuzz.safetensors");
+    let mut refused = 0;
+    for k in 0..2000 {
+        let mut b = bytes.clone();
+        match k % 4 {
+            0 => {
+                let i = 8 + next(header - 8);
+                let alphabet = b"{}[]\":,0123456789.-eE \\nulltrue";
+                b[i] = alphabet[next(alphabet.len())];
+            }
+            1 => {
+                let i = next(8);
+                b[i] = b[i].wrapping_add(1 + next(255) as u8);
+            }
+            2 => b.truncate(next(b.len())),
+            _ => {
+                let i = next(b.len());
+                b[i] ^= 1 << next(8);
+            }
+        }
+        std::fs::write(&p, &b).unwrap();
+        match std::panic::catch_unwind(|| Mlp::load(&p)) {
+            Ok(Ok(_)) => {}
+            Ok(Err(NnError::Checkpoint { path, .. })) => {
+                assert_eq!(path, p);
+                refused += 1;
+            }
+            Ok(Err(e)) => panic!("unexpected error kind {e}"),
+            Err(_) => panic!("a corrupted file panicked the loader (mutation {k})"),
+        }
+    }
+    assert!(refused > 1000, "{refused}");
 }

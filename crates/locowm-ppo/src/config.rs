@@ -117,40 +117,54 @@ impl PpoConfig {
                 reason: format!("{field}: {why}"),
             })
         };
-        if self.steps_per_env == 0 {
-            return bad("steps_per_env", "must be > 0");
+        // every float must be finite: NaN passes no comparison, so each test is written to fail it
+        let finite_in = |v: f32, lo: f32, hi: f32| v.is_finite() && v >= lo && v <= hi;
+        if !(1..=100_000).contains(&self.steps_per_env) {
+            return bad("steps_per_env", "must be 1..=100000");
         }
-        if self.epochs == 0 {
-            return bad("epochs", "must be > 0");
+        if !(1..=1000).contains(&self.epochs) {
+            return bad("epochs", "must be 1..=1000");
         }
-        if self.minibatches == 0 {
-            return bad("minibatches", "must be > 0");
+        if !(1..=100_000).contains(&self.minibatches) {
+            return bad("minibatches", "must be 1..=100000");
         }
-        if !(0.0..=1.0).contains(&self.gamma) {
+        if !finite_in(self.gamma, 0.0, 1.0) {
             return bad("gamma", "must be in [0, 1]");
         }
-        if !(0.0..=1.0).contains(&self.lambda) {
+        if !finite_in(self.lambda, 0.0, 1.0) {
             return bad("lambda", "must be in [0, 1]");
         }
-        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad("learning_rate", "must be a positive number");
+        if !(self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
+            return bad("learning_rate", "must be in (0, 1]");
         }
-        if !(self.lr_min > 0.0 && self.lr_min <= self.lr_max) {
-            return bad("lr_min", "must be > 0 and <= lr_max");
+        if !(self.lr_min > 0.0 && self.lr_max <= 1.0 && self.lr_min <= self.lr_max) {
+            return bad("lr_min", "must be > 0 and <= lr_max <= 1");
         }
-        if self.lr_factor <= 1.0 {
-            return bad("lr_factor", "must be > 1");
+        if !(self.lr_factor > 1.0 && self.lr_factor <= 100.0) {
+            return bad("lr_factor", "must be in (1, 100]");
         }
-        if !(self.clip > 0.0) {
-            return bad("clip", "must be > 0");
+        if !(self.desired_kl > 0.0 && self.desired_kl.is_finite()) {
+            return bad("desired_kl", "must be a positive number");
+        }
+        if !(self.clip > 0.0 && self.clip <= 10.0) {
+            return bad("clip", "must be in (0, 10]");
+        }
+        if !(self.log_ratio_clamp > 0.0 && self.log_ratio_clamp.is_finite()) {
+            return bad("log_ratio_clamp", "must be a positive number");
         }
         if let Some([lo, hi]) = self.value_clamp
-            && !(lo < hi)
+            && !(lo < hi && lo.is_finite() && hi.is_finite())
         {
-            return bad("value_clamp", "needs lo < hi");
+            return bad("value_clamp", "needs finite lo < hi");
         }
-        if !(self.max_grad_norm > 0.0) {
-            return bad("max_grad_norm", "must be > 0");
+        if !finite_in(self.value_coef, 0.0, 1e6) {
+            return bad("value_coef", "must be a finite number >= 0");
+        }
+        if !finite_in(self.entropy_coef, -1e6, 1e6) {
+            return bad("entropy_coef", "must be a finite number");
+        }
+        if !(self.max_grad_norm > 0.0 && self.max_grad_norm.is_finite()) {
+            return bad("max_grad_norm", "must be a positive number");
         }
         Ok(())
     }

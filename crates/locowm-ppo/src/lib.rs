@@ -7,8 +7,7 @@
 //! standard task that proves the algorithm.
 //!
 //! It knows nothing of robots: the Go2-W simulator is adapted to [`VecEnv`] one layer up
-//! (locowm-eval / xtask), and the adapter's composite actor implements [`ActorCritic`] in
-//! locowm-adapter. Start reading at [`Ppo::update`] (`ppo.rs`, one file top to bottom), then
+//! (locowm-train), where the adapter's composite actor implements [`ActorCritic`] too. Start reading at [`Ppo::update`] (`ppo.rs`, one file top to bottom), then
 //! [`OnPolicyRunner::iterate`].
 #![warn(missing_docs)]
 
@@ -25,7 +24,7 @@ pub use config::{PpoConfig, Schedule};
 pub use gae::{bootstrap_truncations, compute_gae, normalize as normalize_advantages};
 pub use mlp_ac::MlpActorCritic;
 pub use ppo::{Ppo, UpdateStats, adapt_learning_rate, surrogate_term, value_term};
-pub use runner::{Checkpoint, EnvSnapshot, IterationLog, OnPolicyRunner, mix_seed, progress_bar};
+pub use runner::{Checkpoint, EnvSnapshot, IterationLog, OnPolicyRunner, mix_seed};
 pub use storage::RolloutStorage;
 pub use traits::{ActorCritic, EnvSpec, Policy, StepInfo, TermSum, Transition, VecEnv};
 
@@ -40,4 +39,14 @@ pub enum PpoError {
         /// What is wrong, naming the field.
         reason: String,
     },
+}
+
+/// An environment snapshot that does not fit the environment it is restored into.
+#[derive(Debug, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct SnapshotError {
+    /// The part of the snapshot at fault.
+    pub field: String,
+    /// What was expected and what was found.
+    pub reason: String,
 }

@@ -122,12 +122,18 @@ impl EnvSnapshot for Pendulum {
         b.extend(serde_json::to_vec(&self.rng).expect("rng state serialises"));
         b
     }
-    fn restore(&mut self, bytes: &[u8]) -> Result<(), String> {
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), crate::SnapshotError> {
         let n = self.theta.len();
         if bytes.len() <= n * 20 {
-            return Err(format!("snapshot has {} bytes, too few for {n} pendulums", bytes.len()));
+            return Err(crate::SnapshotError {
+                field: "length".into(),
+                reason: format!("snapshot has {} bytes, too few for {n} pendulums", bytes.len()),
+            });
         }
-        self.rng = serde_json::from_slice(&bytes[n * 20..]).map_err(|e| format!("rng state: {e}"))?;
+        self.rng = serde_json::from_slice(&bytes[n * 20..]).map_err(|e| crate::SnapshotError {
+            field: "rng".into(),
+            reason: e.to_string(),
+        })?;
         for i in 0..n {
             let o = i * 20;
             self.theta[i] = f64::from_le_bytes(bytes[o..o + 8].try_into().unwrap());

@@ -263,18 +263,6 @@ impl IterationLog {
     }
 }
 
-/// A progress bar over `total` iterations starting at `done`, hidden when stderr is not a
-/// terminal. Show [`IterationLog::summary`] as its message.
-pub fn progress_bar(total: u64, done: u64) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(total);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} it  {elapsed_precise}<{eta_precise}  {msg}")
-            .expect("static template"),
-    );
-    bar.set_position(done);
-    bar
-}
-
 /// The checkpoint hooks a runner needs from its actor-critic and environment.
 pub trait Checkpoint {
     /// Adds this object's tensors and metadata.
@@ -298,7 +286,7 @@ pub trait EnvSnapshot {
     /// The complete state as bytes.
     fn snapshot(&self) -> Vec<u8>;
     /// Restores a snapshot; the error says what did not match.
-    fn restore(&mut self, bytes: &[u8]) -> Result<(), String>;
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), crate::SnapshotError>;
 }
 
 fn ep_file(path: &Path) -> PathBuf {
@@ -371,8 +359,8 @@ impl<E: VecEnv + EnvSnapshot, A: ActorCritic + Checkpoint> OnPolicyRunner<E, A> 
         })?;
         self.env.restore(&bytes).map_err(|e| NnError::Checkpoint {
             path: env_path,
-            field: "environment".into(),
-            reason: e,
+            field: format!("environment.{}", e.field),
+            reason: e.reason,
         })?;
         let ep = ep_file(path);
         let text = std::fs::read_to_string(&ep).map_err(|e| NnError::Checkpoint {

@@ -17,20 +17,9 @@ use crate::world::{Actuation, Ground, PhysicalVariation, PhysicsConfig, RobotMod
 
 type EnvRng = rand_pcg::Pcg64Mcg;
 
-/// Policy observation width (reference §3.1).
-pub const POLICY_OBS: usize = 262;
-/// Critic width for locomotion (§3.2).
-pub const CRITIC_OBS_LOCOMOTION: usize = 452;
-/// Critic width for transport (§3.2).
-pub const CRITIC_OBS_TRANSPORT: usize = 488;
-/// World-model target width (§3.3).
-pub const WM_TARGET: usize = 9;
-/// Actions.
-pub const ACTIONS: usize = 16;
-/// Frames of history per observation term.
-pub const HISTORY: usize = 6;
-/// Height-scan points: 17 along x × 11 along y at 0.1 m.
-pub const SCAN_POINTS: usize = 187;
+pub use locowm_spec::{
+    ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, HISTORY, POLICY_OBS, SCAN_POINTS, SUBSTATE as WM_TARGET,
+};
 
 const LEG_ALPHA_HZ: f32 = 5.0;
 const WHEEL_ALPHA_HZ: f32 = 15.0;

@@ -1,10 +1,12 @@
 //! locowm-sim: the Go2-W payload-transport simulator on rapier.
 //!
 //! It owns the robot model (`assets/go2w.urdf`, loaded and merged in [`urdf`]), the rapier
-//! world with its motors ([`World`]), and — still to come (issue 3) — terrains, payload,
-//! randomisation, observations, rewards and terminations as a vectorised environment. It
-//! knows nothing of neural networks, PPO or plotting: a learning crate adapts it to
-//! `locowm_ppo::VecEnv` one layer up. Start reading at [`World::new`].
+//! world with its motors ([`World`]), the terrains ([`terrain`]), the payload, the domain
+//! randomisation, and the vectorised environment [`Go2wVecEnv`] with its observations,
+//! rewards ([`rewards`]), commands ([`commands`]) and terminations. It knows nothing of
+//! neural networks, PPO or plotting: locowm-train adapts it to `locowm_ppo::VecEnv` one
+//! layer up. The widths it shares with the learning side come from locowm-spec. Start
+//! reading at [`World::new`], then [`Go2wVecEnv::step`].
 #![warn(missing_docs)]
 
 use std::path::PathBuf;
@@ -27,17 +29,7 @@ pub use world::{
     RobotModel, WheelShape, World,
 };
 
-/// The 16 actuated joints in the order used by actions, joint observations and torques:
-/// the 12 leg joints leg-major (FR, FL, RR, RL; hip, thigh, calf), then the 4 wheels in the
-/// same leg order. See docs/decisions.md, "Joint order".
-#[rustfmt::skip]
-pub const JOINTS: [&str; 16] = [
-    "FR_hip_joint", "FR_thigh_joint", "FR_calf_joint",
-    "FL_hip_joint", "FL_thigh_joint", "FL_calf_joint",
-    "RR_hip_joint", "RR_thigh_joint", "RR_calf_joint",
-    "RL_hip_joint", "RL_thigh_joint", "RL_calf_joint",
-    "FR_foot_joint", "FL_foot_joint", "RR_foot_joint", "RL_foot_joint",
-];
+pub use locowm_spec::JOINTS;
 
 /// Errors of the simulator's loaders.
 #[derive(Debug, thiserror::Error)]
@@ -54,7 +46,27 @@ pub enum SimError {
     },
 }
 
-/// Path of the cleaned Go2-W URDF shipped in `assets/`.
+/// The workspace root whose `assets/` the binaries read, and how it was found: the
+/// `LOCOWM_ROOT` environment variable, else the first folder at or above the current
+/// directory that holds `assets/go2w.urdf`, else the checkout this crate was built from.
+/// A copied or installed binary therefore reads the checkout it is run in, not the one it
+/// was compiled in.
+pub fn workspace_root() -> (PathBuf, &'static str) {
+    if let Some(root) = std::env::var_os("LOCOWM_ROOT") {
+        return (PathBuf::from(root), "the LOCOWM_ROOT environment variable");
+    }
+    if let Ok(cwd) = std::env::current_dir()
+        && let Some(root) = cwd.ancestors().find(|d| d.join("assets/go2w.urdf").is_file())
+    {
+        return (root.to_path_buf(), "the current directory");
+    }
+    (
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")),
+        "the checkout this binary was built from",
+    )
+}
+
+/// Path of the cleaned Go2-W URDF shipped in `assets/`, under [`workspace_root`].
 pub fn default_urdf() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/go2w.urdf"))
+    workspace_root().0.join("assets/go2w.urdf")
 }

@@ -1,8 +1,8 @@
 //! The simulator seen through PPO's interface: `locowm_sim::Go2wVecEnv` as a
-//! `locowm_ppo::VecEnv`. It lives here, the lowest crate that knows both, so that the
-//! simulator stays free of learning code.
+//! `locowm_ppo::VecEnv`. It lives in the training crate, the lowest that knows both, so that
+//! the simulator stays free of learning code and evaluation free of PPO.
 
-use locowm_ppo::{EnvSnapshot, EnvSpec, StepInfo, TermSum, Transition, VecEnv};
+use locowm_ppo::{EnvSnapshot, EnvSpec, SnapshotError, StepInfo, TermSum, Transition, VecEnv};
 use locowm_sim::{ACTIONS, FinishedEpisode, Go2wVecEnv, POLICY_OBS, rewards::RewardTerm};
 
 /// The per-step information PPO reads, copied out of the simulator's step info.
@@ -105,10 +105,11 @@ impl EnvSnapshot for SimEnv {
     fn snapshot(&self) -> Vec<u8> {
         self.steps.to_le_bytes().to_vec()
     }
-    fn restore(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let b: [u8; 8] = bytes
-            .try_into()
-            .map_err(|_| format!("expected 8 bytes, got {}", bytes.len()))?;
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let b: [u8; 8] = bytes.try_into().map_err(|_| SnapshotError {
+            field: "steps".into(),
+            reason: format!("expected 8 bytes, got {}", bytes.len()),
+        })?;
         self.steps = u64::from_le_bytes(b);
         self.inner.reset(self.steps);
         Ok(())

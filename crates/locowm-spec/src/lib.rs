@@ -1,0 +1,60 @@
+//! locowm-spec: the one definition of the widths and orders that cross crate boundaries.
+//!
+//! The simulator builds observations of these widths, training sizes its networks from them,
+//! evaluation and deployment check checkpoints against them. Every other crate reads them
+//! from here (locowm-sim re-exports them), so a width is spelled once. It has no
+//! dependencies, so the lowest crates (the simulator, the controller loader) can share it.
+//! locowm-wm keeps its own `SUBSTATE_DIM`, so that it can be used with locowm-nn alone;
+//! `tests/` checks that the two agree.
+#![warn(missing_docs)]
+
+/// Policy observation width (reference §3.1): 6 frames each of the velocity command (3),
+/// base angular velocity (3), projected gravity (3), joint positions (16) and joint
+/// velocities (16), then the last raw action (16); laid out by locowm-sim.
+pub const POLICY_OBS: usize = 262;
+/// Critic width for locomotion (§3.2).
+pub const CRITIC_OBS_LOCOMOTION: usize = 452;
+/// Critic width for transport (§3.2).
+pub const CRITIC_OBS_TRANSPORT: usize = 488;
+/// The substate the world model forecasts per step (§3.3): body angular velocity × 0.25,
+/// world-frame base acceleration × 0.25, projected gravity.
+pub const SUBSTATE: usize = 9;
+/// Actions: 12 leg position targets, then 4 wheel velocity targets, in [`JOINTS`] order.
+pub const ACTIONS: usize = 16;
+/// Frames of history per observation term.
+pub const HISTORY: usize = 6;
+/// Height-scan points: 17 along x × 11 along y at 0.1 m.
+pub const SCAN_POINTS: usize = 187;
+/// The world model's forecast horizon H (paper §3.2).
+pub const HORIZON: usize = 5;
+/// Forecast width H × 9, what a LocoWM adapter reads besides o_t and a_b.
+pub const FORECAST: usize = HORIZON * SUBSTATE;
+/// Input width of a LocoWM or React adapter: o_t ‖ a_b ‖ ẑ (323).
+pub const ADAPTER_IN: usize = POLICY_OBS + ACTIONS + FORECAST;
+/// Input width of a Recon adapter: o_t ‖ a_b ‖ the reconstructed current substate (287).
+pub const RECON_ADAPTER_IN: usize = POLICY_OBS + ACTIONS + SUBSTATE;
+
+/// The 16 actuated joints in the order used by actions, joint observations and torques:
+/// the 12 leg joints leg-major (FR, FL, RR, RL; hip, thigh, calf), then the 4 wheels in the
+/// same leg order. See docs/decisions.md, "Joint order".
+#[rustfmt::skip]
+pub const JOINTS: [&str; ACTIONS] = [
+    "FR_hip_joint", "FR_thigh_joint", "FR_calf_joint",
+    "FL_hip_joint", "FL_thigh_joint", "FL_calf_joint",
+    "RR_hip_joint", "RR_thigh_joint", "RR_calf_joint",
+    "RL_hip_joint", "RL_thigh_joint", "RL_calf_joint",
+    "FR_foot_joint", "FL_foot_joint", "RR_foot_joint", "RL_foot_joint",
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn widths_by_hand() {
+        assert_eq!(FORECAST, 45);
+        assert_eq!(ADAPTER_IN, 323);
+        assert_eq!(RECON_ADAPTER_IN, 287);
+        assert_eq!(CRITIC_OBS_TRANSPORT - CRITIC_OBS_LOCOMOTION, 36);
+    }
+}

@@ -1,0 +1,338 @@
+//! The PPO run loop every training stage shares: iterate, log, stop at the first non-finite
+//! number, checkpoint as one unit, select the best policy by a validation drive, draw the
+//! learning curve, and resume. What a stage trains besides the policy (Stage 1's substate
+//! models) and which files its checkpoints hold come in through [`StageHooks`].
+
+use std::path::{Path, PathBuf};
+
+use locowm_adapter::Controller;
+use locowm_adapter::checkpoint::{Manifest, Selection};
+use locowm_eval::protocol::{EvalOptions, run_flat};
+use locowm_ppo::{ActorCritic, Checkpoint, IterationLog, OnPolicyRunner};
+use locowm_sim::RobotModel;
+
+use crate::error::TrainError;
+use crate::log::{Cell, CsvLog, LogTable, write_log_mcap};
+use crate::profile::SelectConfig;
+use crate::progress::Progress;
+use crate::run_dir::{BEST, CHECKPOINT, RunDir, git_revision};
+use crate::sim_env::{SimEnv, SimStepInfo};
+
+/// The log columns every PPO run writes, before a stage's own.
+pub const PPO_COLUMNS: [&str; 15] = [
+    "iteration",
+    "env_steps",
+    "mean_return",
+    "mean_length",
+    "episodes",
+    "value_loss",
+    "surrogate",
+    "entropy",
+    "kl",
+    "learning_rate",
+    "action_std",
+    "collect_s",
+    "learn_s",
+    "samples_per_s",
+    "nonfinite_resets",
+];
+
+/// The name of the runner's state file inside `checkpoint/` (with `.env` and
+/// `.episodes.json` beside it).
+pub const STATE_FILE: &str = "checkpoint.safetensors";
+/// The runner's files inside `checkpoint/`.
+pub const STATE_FILES: [&str; 3] = ["checkpoint.safetensors", "checkpoint.env", "checkpoint.episodes.json"];
+
+/// What a stage adds to the shared loop.
+pub trait StageHooks<A: ActorCritic> {
+    /// Log columns after [`PPO_COLUMNS`].
+    fn columns(&self) -> Vec<&'static str>;
+    /// Called after every environment step of a rollout.
+    fn on_step(&mut self, t: usize, info: &SimStepInfo);
+    /// Called after the PPO update of each iteration: the stage's own training.
+    fn after_update(&mut self, runner: &OnPolicyRunner<SimEnv, A>) -> Result<StageStep, TrainError>;
+    /// Writes the policy and the stage's files into a checkpoint directory (`state`: the
+    /// resume state's directory, else a `best/` export); returns their names, to be hashed.
+    fn write_files(
+        &self,
+        runner: &OnPolicyRunner<SimEnv, A>,
+        dir: &Path,
+        state: bool,
+    ) -> Result<Vec<String>, TrainError>;
+    /// Restores the stage's state from the checkpoint directory `dir` (a resume).
+    fn resume(&mut self, dir: &Path) -> Result<(), TrainError>;
+    /// The policy's mean action as a controller, for the validation drives.
+    fn controller(&self, runner: &OnPolicyRunner<SimEnv, A>) -> Box<dyn Controller + Send>;
+    /// A line for the person watching, after each checkpoint.
+    fn checkpoint_line(&self, runner: &OnPolicyRunner<SimEnv, A>, log: &IterationLog) -> String;
+}
+
+/// What a stage's own training reported for one iteration.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StageStep {
+    /// Its log cells, in [`StageHooks::columns`] order.
+    pub cells: Vec<Cell>,
+    /// Named numbers (losses, a non-finite parameter) that must be finite, or the run stops.
+    pub finite: Vec<(&'static str, f32)>,
+}
+
+/// The loop's settings.
+#[derive(Clone, Debug)]
+pub struct LoopSettings {
+    /// Iterations in all.
+    pub iterations: u64,
+    /// A checkpoint every this many iterations, and after the last.
+    pub save_every: u64,
+    /// Checkpoint selection (`speeds` empty: none).
+    pub select: SelectConfig,
+    /// The profile as TOML, copied into every checkpoint directory.
+    pub config_toml: String,
+    /// What the manifests record besides the files (method, widths, revision are filled in).
+    pub manifest: Manifest,
+    /// Stop after this many iterations in this process without writing anything more, as a
+    /// killed run would (fault injection for the resume tests); `None` runs to the end.
+    pub stop_after: Option<u64>,
+}
+
+/// How the loop ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoopOutcome {
+    /// Iterations done.
+    pub iterations: u64,
+    /// Environment steps done.
+    pub env_steps: u64,
+    /// `Some` when `stop_after` cut the run short.
+    pub stopped_at: Option<u64>,
+    /// The selected policy's directory, if one passed the validation.
+    pub best: Option<PathBuf>,
+}
+
+/// Result of one validation pass of a policy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Validation {
+    /// Mean tracking RMS over all drives, m/s.
+    pub score: f32,
+    /// Drives that fell.
+    pub falls: usize,
+    /// Mean tracking RMS per speed.
+    pub per_speed: Vec<f32>,
+}
+
+/// Flat-ground drives at each of `sel.speeds` with the controller's actions (the paper's
+/// ramp, 2.5 s, then 15 s measured).
+pub fn validate(ctl: &mut dyn Controller, model: &RobotModel, sel: &SelectConfig) -> Result<Validation, TrainError> {
+    let (mut all, mut per_speed, mut falls) = (Vec::new(), Vec::new(), 0);
+    for &speed in &sel.speeds {
+        let opts = EvalOptions {
+            trials: sel.trials,
+            seed: sel.seed,
+            speed,
+            ramp_s: 2.5,
+        };
+        let trials = run_flat(ctl, model.clone(), &opts, &mut |_, _| {})?;
+        falls += trials.iter().filter(|t| t.fell).count();
+        let e: Vec<f32> = trials.iter().map(|t| t.e_track).collect();
+        per_speed.push(e.iter().sum::<f32>() / e.len() as f32);
+        all.extend(e);
+    }
+    Ok(Validation {
+        score: all.iter().sum::<f32>() / all.len().max(1) as f32,
+        falls,
+        per_speed,
+    })
+}
+
+/// The rule `best/` is kept by, in words (recorded in its manifest).
+pub const SELECTION_RULE: &str =
+    "lowest mean flat-ground tracking RMS over select.speeds with no fall, checked at every checkpoint";
+
+/// Runs `runner` to `settings.iterations` in `dir`, resuming its log if the runner was
+/// resumed (its `iteration` > 0).
+pub fn run_ppo<A: ActorCritic + Checkpoint>(
+    dir: &RunDir,
+    runner: &mut OnPolicyRunner<SimEnv, A>,
+    hooks: &mut dyn StageHooks<A>,
+    settings: &LoopSettings,
+    model: &RobotModel,
+    progress: &mut dyn Progress,
+) -> Result<LoopOutcome, TrainError> {
+    let resumed = runner.iteration > 0;
+    let extra = hooks.columns();
+    let mut header: Vec<&str> = PPO_COLUMNS.to_vec();
+    header.extend(&extra);
+    let keep = resumed.then_some(runner.iteration);
+    let mut csv = CsvLog::open(&dir.path("log.csv"), &header, keep)?;
+    let sel = &settings.select;
+    let val_cols: Vec<String> = (0..sel.speeds.len()).map(|k| format!("e_track_speed{k}")).collect();
+    let mut val_header = vec!["iteration", "e_track_mean", "falls"];
+    val_header.extend(val_cols.iter().map(String::as_str));
+    // validation rows carry the iteration count of their checkpoint
+    let mut val = if sel.speeds.is_empty() {
+        None
+    } else {
+        Some(CsvLog::open(
+            &dir.path("validation.csv"),
+            &val_header,
+            keep.map(|n| n + 1),
+        )?)
+    };
+    let mut best = if resumed { best_score(&dir.path(BEST))? } else { None };
+    let started = runner.iteration;
+    progress.begin("iterations", settings.iterations, runner.iteration);
+    while runner.iteration < settings.iterations {
+        if settings.stop_after.is_some_and(|k| runner.iteration - started >= k) {
+            progress.end();
+            return Ok(outcome(dir, runner, Some(runner.iteration), best.is_some()));
+        }
+        let log = runner.iterate_with(|t, info| hooks.on_step(t, info));
+        let step = hooks.after_update(runner)?;
+        check_finite(runner, &log, &step.finite)?;
+        let u = &log.update;
+        let mut row: Vec<Cell> = vec![
+            log.iteration.into(),
+            log.env_steps.into(),
+            log.mean_return.into(),
+            log.mean_length.into(),
+            log.episodes.into(),
+            u.value_loss.into(),
+            u.surrogate.into(),
+            u.entropy.into(),
+            u.kl.into(),
+            u.learning_rate.into(),
+            u.action_std.into(),
+            log.collect_s.into(),
+            log.learn_s.into(),
+            log.samples_per_s.into(),
+            log.nonfinite_resets.into(),
+        ];
+        row.extend(step.cells);
+        csv.append(&row)?;
+        progress.advance(runner.iteration, &log.summary());
+        if !runner.iteration.is_multiple_of(settings.save_every) && runner.iteration != settings.iterations {
+            continue;
+        }
+        csv.flush()?;
+        let table = LogTable::read(csv.path())?;
+        write_log_mcap(&table, &dir.path("log.mcap"))?;
+        crate::curve::learning_curve(&table, &dir.path("learning_curve"))?;
+        dir.commit(CHECKPOINT, |d| {
+            runner.save(&d.join(STATE_FILE))?;
+            let mut files: Vec<String> = STATE_FILES.iter().map(|s| s.to_string()).collect();
+            files.extend(hooks.write_files(runner, d, true)?);
+            Ok((manifest(settings, runner, None), files))
+        })?;
+        progress.say(&hooks.checkpoint_line(runner, &log));
+        progress.say(&log.term_table());
+        if let Some(val) = val.as_mut() {
+            let v = validate(hooks.controller(runner).as_mut(), model, sel)?;
+            let mut row: Vec<Cell> = vec![runner.iteration.into(), v.score.into(), v.falls.into()];
+            row.extend(v.per_speed.iter().map(|&e| Cell::from(e)));
+            val.append(&row)?;
+            val.flush()?;
+            // a NaN score never passes
+            let better = v.falls == 0 && v.score.is_finite() && best.is_none_or(|b| v.score < b);
+            progress.say(&format!(
+                "validation (flat, speeds {:?}): tracking RMS {:.3} m/s, {} fall(s){}",
+                sel.speeds,
+                v.score,
+                v.falls,
+                if better { " — new best, written to best/" } else { "" }
+            ));
+            if better {
+                let selection = Selection {
+                    rule: SELECTION_RULE.into(),
+                    speeds: sel.speeds.clone(),
+                    trials: sel.trials,
+                    seed: sel.seed,
+                    e_track_mean: v.score,
+                    e_track_per_speed: v.per_speed.clone(),
+                };
+                dir.commit(BEST, |d| {
+                    crate::run_dir::write(&d.join("config.toml"), settings.config_toml.as_bytes())?;
+                    let files = hooks.write_files(runner, d, false)?;
+                    Ok((manifest(settings, runner, Some(selection)), files))
+                })?;
+                best = Some(v.score);
+            }
+        }
+    }
+    progress.end();
+    Ok(outcome(dir, runner, None, best.is_some()))
+}
+
+fn outcome<A: ActorCritic>(
+    dir: &RunDir,
+    runner: &OnPolicyRunner<SimEnv, A>,
+    stopped_at: Option<u64>,
+    has_best: bool,
+) -> LoopOutcome {
+    LoopOutcome {
+        iterations: runner.iteration,
+        env_steps: runner.env_steps,
+        stopped_at,
+        best: (has_best || dir.path(BEST).join(Manifest::FILE).is_file()).then(|| dir.path(BEST)),
+    }
+}
+
+fn manifest<A: ActorCritic>(
+    settings: &LoopSettings,
+    runner: &OnPolicyRunner<SimEnv, A>,
+    selection: Option<Selection>,
+) -> Manifest {
+    Manifest {
+        iteration: Some(runner.iteration),
+        env_steps: Some(runner.env_steps),
+        git_revision: Some(git_revision()),
+        selection,
+        ..settings.manifest.clone()
+    }
+}
+
+/// Stops the run at the first non-finite loss, statistic or parameter, naming it.
+fn check_finite<A: ActorCritic>(
+    runner: &mut OnPolicyRunner<SimEnv, A>,
+    log: &IterationLog,
+    extra: &[(&'static str, f32)],
+) -> Result<(), TrainError> {
+    let u = &log.update;
+    let stats = [
+        ("value_loss", u.value_loss),
+        ("surrogate", u.surrogate),
+        ("entropy", u.entropy),
+        ("kl", u.kl),
+        ("learning_rate", u.learning_rate),
+        ("action_std", u.action_std),
+    ];
+    let iteration = log.iteration;
+    for (term, value) in stats.iter().chain(extra) {
+        if !value.is_finite() {
+            return Err(TrainError::NonFinite {
+                iteration,
+                term: term.to_string(),
+                value: *value,
+            });
+        }
+    }
+    for (k, (params, _)) in runner.ac.param_groups().into_iter().enumerate() {
+        if let Some(v) = params.iter().find(|v| !v.is_finite()) {
+            return Err(TrainError::NonFinite {
+                iteration,
+                term: format!("trainable parameter group {k}"),
+                value: *v,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The validation score recorded in `dir/manifest.json`, if a selected policy exists.
+pub fn best_score(dir: &Path) -> Result<Option<f32>, TrainError> {
+    if !dir.join(Manifest::FILE).is_file() {
+        return Ok(None);
+    }
+    let m = Manifest::read(dir)?;
+    let s = m
+        .selection
+        .ok_or_else(|| TrainError::run_dir(&dir.join(Manifest::FILE), "selection: missing in a best/ manifest"))?;
+    Ok(Some(s.e_track_mean))
+}

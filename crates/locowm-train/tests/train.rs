@@ -1,0 +1,353 @@
+//! PPO on the simulator through the glue: a tiny smoke run.
+
+use locowm_nn::{DiagGaussian, MlpConfig, Rng, SeedableRng};
+use locowm_ppo::{MlpActorCritic, OnPolicyRunner, PpoConfig};
+use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, TerrainChoice, default_urdf};
+use locowm_train::sim_env::SimEnv;
+
+#[test]
+fn ppo_runs_on_the_simulator() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let env = SimEnv::new(Go2wVecEnv::new(
+        EnvConfig {
+            terrain: TerrainChoice::Flat,
+            ..Default::default()
+        },
+        model,
+        4,
+    ));
+    let mut rng = Rng::seed_from_u64(0);
+    let ac = MlpActorCritic::new(
+        &MlpConfig::new(&[262, 64, 16]),
+        &MlpConfig::new(&[452, 64, 1]),
+        DiagGaussian::with_std(16, 1.0),
+        &mut rng,
+    );
+    let cfg = PpoConfig {
+        steps_per_env: 8,
+        epochs: 2,
+        minibatches: 2,
+        ..Default::default()
+    };
+    let mut runner = OnPolicyRunner::new(env, ac, cfg, 0);
+    for _ in 0..2 {
+        let log = runner.iterate();
+        assert!(
+            log.update.value_loss.is_finite() && log.update.kl.is_finite(),
+            "{log:?}"
+        );
+        assert_eq!(log.nonfinite_resets, 0);
+    }
+    assert_eq!(runner.env_steps, 2 * 8 * 4);
+}
+
+use std::path::{Path, PathBuf};
+
+use locowm_adapter::checkpoint::{Manifest, Verify};
+use locowm_train::log::LogTable;
+use locowm_train::ppo_run::{LoopSettings, StageHooks, StageStep, run_ppo};
+use locowm_train::run_dir::{RunDir, Start};
+use locowm_train::stage1::{Stage1Hooks, stage1_actor_critic};
+use locowm_train::{Profile, Quiet, Stage1, Stage1Options, TrainError, train_stage1};
+use locowm_wm::SubstatePredictor;
+
+fn smoke_profile() -> Profile {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/stage1-smoke.toml");
+    Profile::from_toml_file(Path::new(path)).unwrap()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("locowm-train-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn opts(out: &Path, resume: bool, stop_after: Option<u64>) -> Stage1Options {
+    Stage1Options {
+        out: out.to_path_buf(),
+        resume,
+        command: vec!["test".into()],
+        stop_after,
+    }
+}
+
+/// The smoke profile through the library entry point: a run stopped between two
+/// checkpoints (as a kill would stop it) resumes from the last one; every iteration is logged
+/// exactly once (issue 16: `log.csv` numbers rows from 0, and a resume kept one too many);
+/// the return rises; `best/` is selected, polished and measured; the figure is drawn.
+#[test]
+fn issue_16_resume_between_checkpoints_logs_each_iteration_once() {
+    let dir = tmp("smoke");
+    let profile = smoke_profile();
+    assert_eq!((profile.run.iterations, profile.run.save_every), (60, 20));
+    // stopped after 27 iterations: the checkpoint holds 20, rows 20..26 are in the log
+    let first = train_stage1(&profile, &opts(&dir, false, Some(27)), &mut Quiet).unwrap();
+    assert_eq!(first.run.stopped_at, Some(27));
+    assert_eq!(LogTable::read(&dir.join("log.csv")).unwrap().rows.len(), 27);
+    assert_eq!(Manifest::read(&first.checkpoint).unwrap().iteration, Some(20));
+    // a fresh start over it is refused
+    let e = train_stage1(&profile, &opts(&dir, false, None), &mut Quiet).unwrap_err();
+    assert!(e.to_string().contains("already holds a run"), "{e}");
+    let done = train_stage1(&profile, &opts(&dir, true, None), &mut Quiet).unwrap();
+    assert_eq!((done.run.iterations, done.run.stopped_at), (60, None));
+    assert!(dir.join("resume-1.json").is_file() && dir.join("run.json").is_file());
+
+    let log = LogTable::read(&dir.join("log.csv")).unwrap();
+    let its: Vec<u64> = log.column("iteration").unwrap().iter().map(|&i| i as u64).collect();
+    assert_eq!(
+        its,
+        (0..60).collect::<Vec<_>>(),
+        "one row per iteration across the resume"
+    );
+    // iterations before the first finished episode log NaN
+    let returns: Vec<f64> = log.column("mean_return").unwrap();
+    let finite: Vec<f64> = returns.iter().copied().filter(|r| r.is_finite()).collect();
+    let first5: f64 = finite[..5].iter().sum::<f64>() / 5.0;
+    let last5: f64 = finite[finite.len() - 5..].iter().sum::<f64>() / 5.0;
+    assert!(
+        last5 > first5 + 0.2,
+        "mean return did not rise: first five {first5}, last five {last5}, all {returns:?}"
+    );
+    // the MCAP mirror: one message per iteration, increasing log time, a schema that
+    // requires every column and allows null (issue 19, item 9)
+    let bytes = std::fs::read(dir.join("log.mcap")).unwrap();
+    let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .collect::<Result<Vec<_>, _>>()
+        .unwrap();
+    assert_eq!(msgs.len(), 60);
+    assert!(msgs.windows(2).all(|w| w[1].log_time > w[0].log_time));
+    let schema: serde_json::Value = serde_json::from_slice(&msgs[0].channel.schema.as_ref().unwrap().data).unwrap();
+    assert_eq!(schema["required"].as_array().unwrap().len(), log.header.len());
+    let m0: serde_json::Value = serde_json::from_slice(&msgs[0].data).unwrap();
+    assert!(m0["mean_return"].is_null() || m0["mean_return"].is_number(), "{m0}");
+    // validation rows carry their checkpoint's iteration: 20 from the first process
+    let val = LogTable::read(&dir.join("validation.csv")).unwrap();
+    assert_eq!(val.column("iteration").unwrap(), [20.0, 40.0, 60.0]);
+    // the learning curve, drawn in Rust with the bundled font
+    for ext in ["png", "svg"] {
+        let p = dir.join(format!("learning_curve.{ext}"));
+        assert!(std::fs::metadata(&p).unwrap().len() > 1000, "{}", p.display());
+    }
+    // checkpoint/ and best/ load and verify as Stage-1 directories
+    let ck = Stage1::load(&done.checkpoint, Verify::Manifest).unwrap();
+    assert_eq!(ck.manifest.as_ref().unwrap().iteration, Some(60));
+    let best = Stage1::load(&dir.join("best"), Verify::Manifest).unwrap();
+    assert_eq!(best.world_model.model.horizon(), 5);
+    let m = best.manifest.unwrap();
+    let sel = m.selection.expect("best/ names its selection");
+    assert!(sel.e_track_mean.is_finite() && sel.e_track_mean >= 0.0);
+    // the world-model polish ran on best/ and was measured
+    let polish = m.world_model_polish.expect("the smoke profile polishes");
+    assert_eq!(polish.phases.len(), 2);
+    assert_eq!((polish.phases[0].iterations, polish.phases[1].iterations), (3, 2));
+    assert_eq!(polish.phases[1].action_noise, 0.0);
+    assert!(polish.phases[1].held_out_r2_last50.wm_gravity_h5.is_some());
+    assert!(dir.join("best/wm_eval.json").exists() && done.wm_eval.is_some());
+    // the input normaliser merged every training rollout up to the selected iteration
+    // (× 16 × 24 samples) and the polish's (5 × 16 × 24)
+    let norm = best
+        .world_model
+        .model
+        .input_normalizer()
+        .expect("normalize_input = true");
+    assert_eq!(norm.count, (m.iteration.unwrap() + 5) * 16 * 24);
+    // a resume after the end does nothing more, and the polish is not run twice
+    let again = train_stage1(&profile, &opts(&dir, true, None), &mut Quiet).unwrap();
+    assert_eq!(again.run.iterations, 60);
+    assert!(again.wm_eval.is_none());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 19, item 7: a resume whose profile differs from the run's is refused, naming the
+/// field, before anything in the run directory is rewritten.
+#[test]
+fn issue_19_a_resume_with_another_profile_is_refused_before_any_write() {
+    let dir = tmp("mismatch");
+    let mut profile = tiny_profile();
+    train_stage1(&profile, &opts(&dir, false, None), &mut Quiet).unwrap();
+    let config = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    for (field, change) in [
+        ("run.seed", (|p: &mut Profile| p.run.seed += 1) as fn(&mut Profile)),
+        ("run.num_envs", |p| p.run.num_envs += 1),
+        ("wm.normalize_input", |p| p.wm.normalize_input = !p.wm.normalize_input),
+    ] {
+        let mut other = profile.clone();
+        change(&mut other);
+        let e = train_stage1(&other, &opts(&dir, true, None), &mut Quiet).unwrap_err();
+        assert!(
+            matches!(&e, TrainError::Config { field: f, .. } if f == field),
+            "{field}: {e}"
+        );
+        assert_eq!(std::fs::read_to_string(dir.join("config.toml")).unwrap(), config);
+        assert!(!dir.join("resume-1.json").exists(), "a refused resume recorded itself");
+    }
+    // only the iteration count may change
+    profile.run.iterations += 2;
+    let done = train_stage1(&profile, &opts(&dir, true, None), &mut Quiet).unwrap();
+    assert_eq!(done.run.iterations, 6);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 19, item 7: two runs cannot share one directory.
+#[test]
+fn issue_19_a_run_directory_is_locked() {
+    let dir = tmp("lock");
+    let held = RunDir::open(&dir, Start::Fresh).unwrap();
+    let e = RunDir::open(&dir, Start::Fresh).unwrap_err().to_string();
+    assert!(e.contains("another process") && e.contains(".lock"), "{e}");
+    drop(held);
+    RunDir::open(&dir, Start::Fresh).unwrap();
+    let e = RunDir::open(&tmp("lock-none"), Start::Resume).unwrap_err().to_string();
+    assert!(e.contains("--resume"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 19, item 2: a checkpoint is one unit. A crash while `checkpoint.new/` was written
+/// leaves the old checkpoint in force; a crash between the two renames promotes the new set
+/// only if its manifest verifies; a tampered file stops a resume naming it.
+#[test]
+fn issue_19_a_torn_checkpoint_is_never_resumed() {
+    let dir = tmp("torn");
+    let profile = tiny_profile();
+    train_stage1(&profile, &opts(&dir, false, None), &mut Quiet).unwrap();
+    let ck = dir.join("checkpoint");
+    let good = Manifest::read(&ck).unwrap();
+    let copy = |from: &Path, to: &Path| {
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    };
+    // 1. killed while writing checkpoint.new: half a set, no manifest
+    std::fs::create_dir_all(dir.join("checkpoint.new")).unwrap();
+    std::fs::write(dir.join("checkpoint.new/actor.safetensors"), b"half").unwrap();
+    drop(RunDir::open(&dir, Start::Resume).unwrap());
+    assert!(!dir.join("checkpoint.new").exists());
+    assert_eq!(Manifest::read(&ck).unwrap(), good);
+    // 2. killed between the renames with a torn new set: the old one comes back
+    std::fs::rename(&ck, dir.join("checkpoint.old")).unwrap();
+    copy(&dir.join("checkpoint.old"), &dir.join("checkpoint.new"));
+    std::fs::write(dir.join("checkpoint.new/actor.safetensors"), b"torn").unwrap();
+    drop(RunDir::open(&dir, Start::Resume).unwrap());
+    assert_eq!(Manifest::read(&ck).unwrap(), good);
+    Manifest::read(&ck).unwrap().verify_all(&ck).unwrap();
+    // 3. the same with a complete new set: it is promoted
+    std::fs::rename(&ck, dir.join("checkpoint.old")).unwrap();
+    copy(&dir.join("checkpoint.old"), &dir.join("checkpoint.new"));
+    drop(RunDir::open(&dir, Start::Resume).unwrap());
+    assert!(ck.is_dir() && !dir.join("checkpoint.old").exists());
+    // 4. a file changed behind the manifest's back: the resume names it
+    let bytes = std::fs::read(ck.join("checkpoint.env")).unwrap();
+    std::fs::write(ck.join("checkpoint.env"), [bytes.as_slice(), b"x"].concat()).unwrap();
+    let e = train_stage1(&profile, &opts(&dir, true, None), &mut Quiet)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("checkpoint.env") && e.contains("sha256"), "{e}");
+    // 5. no manifest: not a checkpoint to resume
+    std::fs::remove_file(ck.join("manifest.json")).unwrap();
+    let e = train_stage1(&profile, &opts(&dir, true, None), &mut Quiet)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no complete checkpoint"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A stage whose own training goes NaN at one iteration (fault injection).
+struct NanAt {
+    inner: Stage1Hooks,
+    at: u64,
+}
+
+impl StageHooks<locowm_ppo::MlpActorCritic> for NanAt {
+    fn columns(&self) -> Vec<&'static str> {
+        self.inner.columns()
+    }
+    fn on_step(&mut self, t: usize, info: &locowm_train::sim_env::SimStepInfo) {
+        self.inner.on_step(t, info)
+    }
+    fn after_update(
+        &mut self,
+        runner: &locowm_ppo::OnPolicyRunner<locowm_train::sim_env::SimEnv, locowm_ppo::MlpActorCritic>,
+    ) -> Result<StageStep, TrainError> {
+        let mut step = self.inner.after_update(runner)?;
+        if runner.iteration == self.at {
+            step.finite.push(("world model loss", f32::NAN));
+        }
+        Ok(step)
+    }
+    fn write_files(
+        &self,
+        runner: &locowm_ppo::OnPolicyRunner<locowm_train::sim_env::SimEnv, locowm_ppo::MlpActorCritic>,
+        dir: &Path,
+        state: bool,
+    ) -> Result<Vec<String>, TrainError> {
+        self.inner.write_files(runner, dir, state)
+    }
+    fn resume(&mut self, dir: &Path) -> Result<(), TrainError> {
+        self.inner.resume(dir)
+    }
+    fn controller(
+        &self,
+        runner: &locowm_ppo::OnPolicyRunner<locowm_train::sim_env::SimEnv, locowm_ppo::MlpActorCritic>,
+    ) -> Box<dyn locowm_adapter::Controller + Send> {
+        self.inner.controller(runner)
+    }
+    fn checkpoint_line(
+        &self,
+        runner: &locowm_ppo::OnPolicyRunner<locowm_train::sim_env::SimEnv, locowm_ppo::MlpActorCritic>,
+        log: &locowm_ppo::IterationLog,
+    ) -> String {
+        self.inner.checkpoint_line(runner, log)
+    }
+}
+
+/// Issue 19, item 4: the first non-finite loss stops training with an error naming the
+/// iteration and the term, and the last good checkpoint is left as it was.
+#[test]
+fn issue_19_a_non_finite_loss_stops_training_and_keeps_the_checkpoint() {
+    let dir = tmp("nan");
+    let profile = tiny_profile();
+    let run = RunDir::open(&dir, Start::Fresh).unwrap();
+    let model = locowm_sim::RobotModel::load(&locowm_sim::default_urdf()).unwrap();
+    let env = locowm_train::sim_env::SimEnv::new(locowm_sim::Go2wVecEnv::new(
+        profile.env.clone(),
+        model.clone(),
+        profile.run.num_envs,
+    ));
+    let ac = stage1_actor_critic(&profile, env.inner.critic_dim());
+    let mut runner = locowm_ppo::OnPolicyRunner::new(env, ac, profile.ppo.clone(), profile.run.seed);
+    let mut hooks = NanAt {
+        inner: Stage1Hooks::new(&profile),
+        at: 3,
+    };
+    let settings = LoopSettings {
+        iterations: 4,
+        save_every: 2,
+        select: Default::default(),
+        config_toml: profile.to_toml(),
+        manifest: Manifest::default(),
+        stop_after: None,
+    };
+    let e = run_ppo(&run, &mut runner, &mut hooks, &settings, &model, &mut Quiet).unwrap_err();
+    match &e {
+        TrainError::NonFinite { iteration, term, .. } => {
+            assert_eq!((*iteration, term.as_str()), (2, "world model loss"), "{e}")
+        }
+        other => panic!("expected NonFinite, got {other}"),
+    }
+    assert!(e.to_string().contains("iteration 2") && e.to_string().contains("world model loss"));
+    let ck = dir.join("checkpoint");
+    let m = Manifest::read(&ck).unwrap();
+    assert_eq!(m.iteration, Some(2));
+    m.verify_all(&ck).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Four robots, four iterations, a checkpoint every two, no selection: the cheapest run.
+fn tiny_profile() -> Profile {
+    let text = "[run]\nnum_envs = 4\niterations = 4\nsave_every = 2\nseed = 3\nactor_hidden = [32]\ncritic_hidden = [32]\n\
+                [env]\nterrain = \"flat\"\n[ppo]\nsteps_per_env = 8\nminibatches = 2\nepochs = 1\n";
+    Profile::from_toml_str(text, "tiny.toml").unwrap()
+}
