@@ -198,7 +198,11 @@ impl Manifest {
         let mut de = serde_json::Deserializer::from_str(&text);
         let m: Self = serde_path_to_error::deserialize(&mut de).map_err(|e| {
             let field = e.path().to_string();
-            let field = if field == "." { "json".into() } else { format!("json: {field}") };
+            let field = if field == "." {
+                "json".into()
+            } else {
+                format!("json: {field}")
+            };
             err(&path, &field, e.into_inner().to_string())
         })?;
         de.end().map_err(|e| err(&path, "json", e.to_string()))?;

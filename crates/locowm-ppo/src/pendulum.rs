@@ -162,9 +162,12 @@ pub struct PendulumRun {
 
 impl Default for PendulumRun {
     /// The rl-zoo Pendulum settings mapped onto this PPO: 4 envs × 1024 steps, γ 0.9,
-    /// λ 0.95, 10 epochs, minibatch 64, lr 1e-3, clip 0.2, no entropy bonus, and SB3's
-    /// defaults where the zoo is silent (value coefficient 0.5, unclipped value loss, grad
-    /// norm 0.5). No value clamp: that is LocoWM's, tuned to its reward scale.
+    /// λ 0.95, 10 epochs, minibatch 64, lr 1e-3, no entropy bonus, and SB3's defaults where
+    /// the zoo is silent (value coefficient 0.5, unclipped value loss, grad norm 0.5) — but
+    /// clip 0.1, not the zoo's 0.2: the zoo explores with gSDE, which we do not have, and
+    /// with plain Gaussian noise clip 0.2 left 3 of 16 seeds in the hanging-down optimum
+    /// (≈ −670) while 0.1 passes all 16 (docs/decisions.md, "Pendulum recipe"). No value
+    /// clamp: that is LocoWM's, tuned to its reward scale.
     fn default() -> Self {
         Self {
             envs: 4,
@@ -178,6 +181,7 @@ impl Default for PendulumRun {
                 gamma: 0.9,
                 lambda: 0.95,
                 learning_rate: 1e-3,
+                clip: 0.1,
                 schedule: crate::Schedule::Fixed,
                 entropy_coef: 0.0,
                 value_clamp: None,
