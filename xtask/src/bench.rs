@@ -304,28 +304,11 @@ impl Drop for TorchPeer {
 }
 
 fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {
-    use locowm_ppo::pendulum::{PendulumRun, evaluate, runner};
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let mut runs = Vec::new();
     for seed in 0..seeds {
-        let run = PendulumRun {
-            env_steps: steps,
-            ..Default::default()
-        };
-        let (ret, wall, done) = pool.install(|| {
-            let t = Instant::now();
-            let mut r = runner(&run, seed);
-            let total = run.env_steps.div_ceil((run.envs * run.ppo.steps_per_env) as u64);
-            let bar = crate::progress::bar(total, 0, "iterations");
-            while r.env_steps < run.env_steps {
-                let log = r.iterate();
-                bar.set_position(r.iteration);
-                bar.set_message(log.summary());
-            }
-            bar.finish_and_clear();
-            let wall = t.elapsed().as_secs_f64();
-            (evaluate(&mut r.ac, 50, 1_000_000 + seed), wall, r.env_steps)
-        });
+        let t = Instant::now();
+        let (ret, done) = pendulum_return(seed, steps)?;
+        let wall = t.elapsed().as_secs_f64();
         if !as_json {
             eprintln!("seed {seed}: {done} env steps, deterministic 50-episode return {ret:.1}, {wall:.1} s");
         }
@@ -334,6 +317,29 @@ fn bench_ppo(as_json: bool, seeds: u64, steps: u64) -> Result<()> {
     let out = json!({"bench": "ppo", "task": "pendulum", "threads": 1, "runs": runs});
     println!("{out}");
     Ok(())
+}
+
+/// PPO on Pendulum-v1 with the default recipe for `steps` environment steps on one thread;
+/// the deterministic 50-episode mean return and the steps taken.
+pub(crate) fn pendulum_return(seed: u64, steps: u64) -> Result<(f32, u64)> {
+    use locowm_ppo::pendulum::{PendulumRun, evaluate, runner};
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let run = PendulumRun {
+        env_steps: steps,
+        ..Default::default()
+    };
+    Ok(pool.install(|| {
+        let mut r = runner(&run, seed);
+        let total = run.env_steps.div_ceil((run.envs * run.ppo.steps_per_env) as u64);
+        let bar = crate::progress::bar(total, 0, "iterations");
+        while r.env_steps < run.env_steps {
+            let log = r.iterate();
+            bar.set_position(r.iteration);
+            bar.set_message(log.summary());
+        }
+        bar.finish_and_clear();
+        (evaluate(&mut r.ac, 50, 1_000_000 + seed), r.env_steps)
+    }))
 }
 
 fn bench_sim(as_json: bool, steps: usize) -> Result<()> {

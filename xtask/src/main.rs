@@ -7,6 +7,7 @@
 //! the dev profile.
 
 mod bench;
+mod check;
 mod ci;
 mod eval;
 mod paths;
@@ -39,12 +40,19 @@ commands:
   bench ppo [--json] [--seeds N] [--steps N]
                       PPO on Pendulum-v1: deterministic 50-episode return after 200k steps
                       for seeds 0..3, and wall time
+  check-figures [--update]
+                      re-runs the cheap figures of docs/results.md (Pendulum, 5 seeds; the
+                      committed base policy's flat drive) and fails when one drifts from
+                      docs/figures.json
   train-stage1 [--config configs/stage1-<profile>.toml] [--out runs/<name>] [--resume]
              [--iterations N]
                       Stage 1: PPO base policy on the Go2-W simulator, with the world model
                       (H = 5) and the Recon model trained on the same rollouts; run directory
                       with config, git revision, CSV and MCAP logs, the learning curve (PNG,
                       SVG), checkpoint/ and best/ each swapped in whole with a sha256 manifest
+  learning-curve --run <dir>
+                      redraws a run's learning_curve.png|svg from its log.csv (and
+                      validation.csv), in Rust with a bundled font
   eval --suite terrain|success|flat --controller <dir> [--controller <label>=<dir> ...]
        [--trials N] [--seed S] [--no-verify] --out <dir>
                       terrain leveling (16 evaluation lanes), payload success (success
@@ -81,9 +89,15 @@ fn run() -> Result<()> {
         return Ok(());
     };
     let rest = &args[1..];
+    if !matches!(cmd.as_str(), "ci" | "help" | "--help" | "-h") {
+        // say once which checkout's assets/ this binary reads
+        paths::root();
+    }
     match cmd.as_str() {
         "ci" => ci::run(rest),
         "bench" => bench::run(rest),
+        "check-figures" => check::run(rest),
+        "learning-curve" => train::curve(rest),
         "train-stage1" => train::run(rest),
         "eval" => eval::run(rest),
         "reproduce-tables" => reproduce::run(rest),

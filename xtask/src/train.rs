@@ -69,3 +69,27 @@ mod tests {
         assert!(e(&["--frobnicate"]).contains("--frobnicate"));
     }
 }
+
+/// `cargo xtask learning-curve --run <dir>`: redraws `<dir>/learning_curve.png|svg` from its
+/// `log.csv` (and `validation.csv`, when there is one), e.g. for a run of an older revision.
+pub(crate) fn curve(args: &[String]) -> Result<()> {
+    use locowm_train::log::LogTable;
+    let mut flags = Flags::new(args);
+    let dir = PathBuf::from(
+        flags
+            .value("--run")?
+            .ok_or_else(|| anyhow::anyhow!("--run <dir> is required"))?,
+    );
+    flags.finish()?;
+    let table = LogTable::read(&dir.join("log.csv"))?;
+    let val = dir.join("validation.csv");
+    let validation = if val.is_file() {
+        Some(LogTable::read(&val)?)
+    } else {
+        None
+    };
+    let stem = dir.join("learning_curve");
+    locowm_train::curve::learning_curve(&table, validation.as_ref(), &stem)?;
+    eprintln!("wrote {}.png and .svg", stem.display());
+    Ok(())
+}

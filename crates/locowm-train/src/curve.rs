@@ -1,4 +1,4 @@
-//! The learning-curve figure of a run, drawn in Rust from its log (PNG and SVG), with a font
+//! The learning-curve figure of a run, drawn in Rust from its logs (PNG and SVG), with a font
 //! bundled in the binary so it renders on a machine without any fonts installed.
 
 use std::path::Path;
@@ -18,32 +18,102 @@ pub const FONT_FAMILY: &str = "locowm-sans";
 pub fn register_bundled_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        // the bytes are a valid TrueType font, checked by the figure test
+        // the bytes are a valid TrueType font; the figure test draws text with it
         let _ = register_font(FONT_FAMILY, FontStyle::Normal, FONT);
     });
 }
 
-/// The panels of the learning curve: log column, title, and whether the axis is logarithmic.
-const PANELS: [(&str, &str, bool); 4] = [
-    ("mean_return", "mean return (last 100 episodes)", false),
-    ("action_std", "action std", false),
-    ("learning_rate", "learning rate (log)", true),
-    (
-        "wm_r2_gravity_h5",
-        "world model: held-out R², 5-step gravity (clipped at −1)",
-        false,
-    ),
-];
+/// One panel: a title, its series (log column, legend, colour), the y range it is clipped to
+/// and whether the axis is logarithmic.
+struct Panel {
+    title: &'static str,
+    series: Vec<(Vec<(f64, f64)>, &'static str, RGBColor)>,
+    clip: Option<(f64, f64)>,
+    log: bool,
+    /// A vertical marker (the selected iteration).
+    mark: Option<f64>,
+}
 
-/// Draws `stem.png` and `stem.svg` from `table`: one panel per column of [`PANELS`] that the
-/// log has, against the iteration. Non-finite values are left out.
-pub fn learning_curve(table: &LogTable, stem: &Path) -> Result<(), TrainError> {
+fn points(table: &LogTable, x: &str, y: &str) -> Vec<(f64, f64)> {
+    match (table.column(x), table.column(y)) {
+        (Some(xs), Some(ys)) => xs.into_iter().zip(ys).filter(|(_, v)| v.is_finite()).collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// Draws `stem.png` and `stem.svg`: mean return, episode length, the substate models'
+/// held-out R², action std, learning rate, and (with `validation`, the run's
+/// `validation.csv`) the validation tracking error with the selected iteration marked, each
+/// against the iteration. Non-finite values are left out.
+pub fn learning_curve(table: &LogTable, validation: Option<&LogTable>, stem: &Path) -> Result<(), TrainError> {
     register_bundled_font();
+    let it = "iteration";
+    let mut panels = vec![
+        Panel {
+            title: "mean return (last 100 episodes)",
+            series: vec![(points(table, it, "mean_return"), "", BLUE)],
+            clip: None,
+            log: false,
+            mark: None,
+        },
+        Panel {
+            title: "mean episode length (steps)",
+            series: vec![(points(table, it, "mean_length"), "", BLUE)],
+            clip: None,
+            log: false,
+            mark: None,
+        },
+        Panel {
+            title: "substate models: held-out R² (clipped at −0.2)",
+            series: vec![
+                (
+                    points(table, it, "wm_r2_gravity_h5"),
+                    "world model, 5-step gravity",
+                    BLUE,
+                ),
+                (points(table, it, "recon_r2_gravity"), "Recon, current gravity", RED),
+            ],
+            clip: Some((-0.2, 1.0)),
+            log: false,
+            mark: None,
+        },
+        Panel {
+            title: "action std",
+            series: vec![(points(table, it, "action_std"), "", BLUE)],
+            clip: None,
+            log: false,
+            mark: None,
+        },
+        Panel {
+            title: "learning rate (log10)",
+            series: vec![(points(table, it, "learning_rate"), "", BLUE)],
+            clip: None,
+            log: true,
+            mark: None,
+        },
+    ];
+    if let Some(v) = validation {
+        let pts = points(v, it, "e_track_mean");
+        let falls = v.column("falls").unwrap_or_default();
+        let best = pts
+            .iter()
+            .zip(&falls)
+            .filter(|(_, f)| **f == 0.0)
+            .min_by(|a, b| a.0.1.total_cmp(&b.0.1))
+            .map(|(p, _)| p.0);
+        panels.push(Panel {
+            title: "validation: flat tracking RMS (m/s), selected dashed",
+            series: vec![(pts, "", BLUE)],
+            clip: None,
+            log: false,
+            mark: best,
+        });
+    }
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    let size = (1200, 800);
-    draw(BitMapBackend::new(&png, size).into_drawing_area(), table).map_err(|e| figure_err(&png, e))?;
-    draw(SVGBackend::new(&svg, size).into_drawing_area(), table).map_err(|e| figure_err(&svg, e))?;
+    let size = (1500, 860);
+    draw(BitMapBackend::new(&png, size).into_drawing_area(), &panels).map_err(|e| figure_err(&png, e))?;
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), &panels).map_err(|e| figure_err(&svg, e))?;
     Ok(())
 }
 
@@ -53,54 +123,77 @@ fn figure_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
 
 type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, table: &LogTable) -> DrawResult<DB> {
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, panels: &[Panel]) -> DrawResult<DB> {
     root.fill(&WHITE)?;
-    let Some(iters) = table.column("iteration") else {
-        return root.present();
-    };
-    let panels: Vec<_> = PANELS
-        .iter()
-        .filter_map(|(col, title, log)| table.column(col).map(|v| (*title, *log, v)))
-        .collect();
-    let areas = root.split_evenly((2, 2));
-    let x_max = iters.last().copied().unwrap_or(1.0).max(1.0);
-    for ((title, log, values), area) in panels.into_iter().zip(areas.iter()) {
-        let pts: Vec<(f64, f64)> = iters
+    let areas = root.split_evenly((2, 3));
+    for (p, area) in panels.iter().zip(areas.iter()) {
+        let series: Vec<(Vec<(f64, f64)>, &str, RGBColor)> = p
+            .series
             .iter()
-            .zip(&values)
-            .filter(|(_, v)| v.is_finite() && (!log || **v > 0.0))
-            .map(|(&x, &y)| (x, if log { y.log10() } else { y }))
-            // an R² below −1 (the first, untrained iterations) would flatten the rest
-            .map(|(x, y)| (x, if title.contains("R²") { y.max(-1.0) } else { y }))
+            .map(|(pts, label, colour)| {
+                let pts = pts
+                    .iter()
+                    .filter(|(_, y)| !p.log || *y > 0.0)
+                    .map(|&(x, y)| {
+                        let y = if p.log { y.log10() } else { y };
+                        (x, p.clip.map_or(y, |(lo, hi)| y.clamp(lo, hi)))
+                    })
+                    .collect();
+                (pts, *label, *colour)
+            })
             .collect();
-        let (lo, hi) = pts
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        let all = series.iter().flat_map(|s| s.0.iter());
+        let (x_max, lo, hi) = all.fold((1.0f64, f64::INFINITY, f64::NEG_INFINITY), |(x, a, b), q| {
+            (x.max(q.0), a.min(q.1), b.max(q.1))
+        });
         let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
         let pad = ((hi - lo) * 0.05).max(1e-6);
         // enough decimals that neighbouring labels differ
-        let decimals = (2.0 - ((hi - lo).max(1e-9)).log10().floor()).clamp(0.0, 8.0) as usize;
+        let decimals = (2.0 - (hi - lo).max(1e-9).log10().floor()).clamp(0.0, 8.0) as usize;
         let mut chart = ChartBuilder::on(area)
-            .caption(title, (FONT_FAMILY, 20))
+            .caption(p.title, (FONT_FAMILY, 18))
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(64)
             .build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad))?;
+        let log = p.log;
         chart
             .configure_mesh()
             .x_desc("iteration")
             .x_label_formatter(&|x| format!("{x:.0}"))
-            .label_style((FONT_FAMILY, 14))
-            .axis_desc_style((FONT_FAMILY, 14))
+            .label_style((FONT_FAMILY, 13))
+            .axis_desc_style((FONT_FAMILY, 13))
             .y_label_formatter(&|y| {
                 if log {
-                    format!("1e{y:.1}")
+                    format!("{y:.1}")
                 } else {
                     format!("{y:.decimals$}")
                 }
             })
             .draw()?;
-        chart.draw_series(LineSeries::new(pts, &BLUE))?;
+        for (pts, label, colour) in series {
+            let s = chart.draw_series(LineSeries::new(pts, &colour))?;
+            if !label.is_empty() {
+                s.label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
+            }
+        }
+        if let Some(x) = p.mark {
+            chart.draw_series(DashedLineSeries::new(
+                vec![(x, lo - pad), (x, hi + pad)],
+                6,
+                4,
+                BLACK.into(),
+            ))?;
+        }
+        if p.series.iter().any(|s| !s.1.is_empty()) {
+            chart
+                .configure_series_labels()
+                .label_font((FONT_FAMILY, 13))
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
+        }
     }
     root.present()
 }

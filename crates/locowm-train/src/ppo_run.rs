@@ -214,7 +214,6 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
         csv.flush()?;
         let table = LogTable::read(csv.path())?;
         write_log_mcap(&table, &dir.path("log.mcap"))?;
-        crate::curve::learning_curve(&table, &dir.path("learning_curve"))?;
         dir.commit(CHECKPOINT, |d| {
             runner.save(&d.join(STATE_FILE))?;
             let mut files: Vec<String> = STATE_FILES.iter().map(|s| s.to_string()).collect();
@@ -255,6 +254,8 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
                 best = Some(v.score);
             }
         }
+        let validation = val.as_ref().map(|v| LogTable::read(v.path())).transpose()?;
+        crate::curve::learning_curve(&table, validation.as_ref(), &dir.path("learning_curve"))?;
     }
     progress.end();
     Ok(outcome(dir, runner, None, best.is_some()))
