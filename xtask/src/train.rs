@@ -56,20 +56,6 @@ pub(crate) fn train(
     Ok(done.run.best.unwrap_or(done.checkpoint))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn bad_arguments_are_errors() {
-        let e = |a: &[&str]| crate::error_of(run, a);
-        assert!(e(&["--config"]).contains("--config needs a value"));
-        assert!(e(&["--iterations", "x"]).contains("--iterations"));
-        assert!(e(&["--config", "/no/such.toml"]).contains("/no/such.toml"));
-        assert!(e(&["--frobnicate"]).contains("--frobnicate"));
-    }
-}
-
 /// `cargo xtask learning-curve --run <dir>`: redraws `<dir>/learning_curve.png|svg` from its
 /// `log.csv` (and `validation.csv`, when there is one), e.g. for a run of an older revision.
 pub(crate) fn curve(args: &[String]) -> Result<()> {
@@ -92,4 +78,20 @@ pub(crate) fn curve(args: &[String]) -> Result<()> {
     locowm_train::curve::learning_curve(&table, validation.as_ref(), &stem)?;
     eprintln!("wrote {}.png and .svg", stem.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_arguments_are_errors() {
+        let e = |a: &[&str]| crate::error_of(run, a);
+        assert!(e(&["--config"]).contains("--config needs a value"));
+        assert!(e(&["--iterations", "x"]).contains("--iterations"));
+        assert!(e(&["--config", "/no/such.toml"]).contains("/no/such.toml"));
+        assert!(e(&["--frobnicate"]).contains("--frobnicate"));
+        assert!(crate::error_of(curve, &[]).contains("--run"));
+        assert!(crate::error_of(curve, &["--run", "/no/such/run"]).contains("/no/such/run/log.csv"));
+    }
 }

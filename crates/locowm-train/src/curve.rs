@@ -23,11 +23,14 @@ pub fn register_bundled_font() {
     });
 }
 
-/// One panel: a title, its series (log column, legend, colour), the y range it is clipped to
-/// and whether the axis is logarithmic.
+/// One line of a panel: its points, legend (empty: none) and colour.
+type Series = (Vec<(f64, f64)>, &'static str, RGBColor);
+
+/// One panel: a title, its series, the y range it is clipped to and whether the axis is
+/// logarithmic.
 struct Panel {
     title: &'static str,
-    series: Vec<(Vec<(f64, f64)>, &'static str, RGBColor)>,
+    series: Vec<Series>,
     clip: Option<(f64, f64)>,
     log: bool,
     /// A vertical marker (the selected iteration).
@@ -127,7 +130,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, panel
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 3));
     for (p, area) in panels.iter().zip(areas.iter()) {
-        let series: Vec<(Vec<(f64, f64)>, &str, RGBColor)> = p
+        let series: Vec<Series> = p
             .series
             .iter()
             .map(|(pts, label, colour)| {
