@@ -420,13 +420,8 @@ mod tests {
         m.write(&dir, &["a.bin"]).unwrap();
         let text = std::fs::read_to_string(dir.join(Manifest::FILE)).unwrap();
         let bytes = text.as_bytes();
-        let mut state = 0xD1B5_4A32_D192_ED03u64;
-        let mut next = |n: usize| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state % n.max(1) as u64) as usize
-        };
+        let mut rng = <locowm_nn::Rng as locowm_nn::SeedableRng>::seed_from_u64(0xD1B5_4A32_D192_ED03u64);
+        let mut next = |n: usize| locowm_nn::RngExt::random_range(&mut rng, 0..n.max(1));
         let mut refused = 0;
         for k in 0..1000 {
             let mut b = bytes.to_vec();

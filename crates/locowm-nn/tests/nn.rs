@@ -390,13 +390,8 @@ fn mutated_safetensors_never_panic() {
     m.save(&good).unwrap();
     let bytes = std::fs::read(&good).unwrap();
     let header = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize + 8;
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let mut next = |n: usize| {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state % n.max(1) as u64) as usize
-    };
+    let mut rng = <locowm_nn::Rng as locowm_nn::SeedableRng>::seed_from_u64(0x9E37_79B9_7F4A_7C15u64);
+    let mut next = |n: usize| locowm_nn::RngExt::random_range(&mut rng, 0..n.max(1));
     let p = tmp("fuzz.safetensors");
     let mut refused = 0;
     for k in 0..2000 {

@@ -457,13 +457,8 @@ mod tests {
             "true",
             "18446744073709551615",
         ];
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = |n: usize| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state % n as u64) as usize
-        };
+        let mut rng = <locowm_nn::Rng as locowm_nn::SeedableRng>::seed_from_u64(0x2545_F491_4F6C_DD1Du64);
+        let mut next = |n: usize| locowm_nn::RngExt::random_range(&mut rng, 0..n.max(1));
         let (mut ok, mut refused) = (0, 0);
         for _ in 0..1000 {
             let mut m: Vec<String> = lines.iter().map(|s| s.to_string()).collect();
