@@ -153,6 +153,16 @@ pub enum EvalError {
     /// `trials` is out of range.
     #[error("trials: must be 1..={MAX_TRIALS} per condition, got {0}")]
     Trials(usize),
+    /// The controller produced a non-finite action.
+    #[error("controller: non-finite action {value} for trial {trial} at control step {step}; no result is reported")]
+    NonFiniteAction {
+        /// The robot (trial) index.
+        trial: usize,
+        /// The control step.
+        step: usize,
+        /// The value.
+        value: f32,
+    },
     /// A speed or ramp that is not a finite number in range.
     #[error("{field}: {value} is out of range ({range})")]
     Option {
@@ -163,6 +173,19 @@ pub enum EvalError {
         /// What is allowed.
         range: &'static str,
     },
+}
+
+/// A controller that emits NaN or ±∞ is broken, not lucky: the simulator would read such an
+/// action as zero and the trial could pass, so the protocol stops instead (issue 19, item 4).
+fn check_actions(actions: &[f32], step: usize) -> Result<(), EvalError> {
+    match actions.iter().position(|a| !a.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(EvalError::NonFiniteAction {
+            trial: i / ACTIONS,
+            step,
+            value: actions[i],
+        }),
+    }
 }
 
 fn check(c: &dyn Controller, opts: &EvalOptions) -> Result<(), EvalError> {
@@ -248,6 +271,7 @@ fn run_drive(
     let (mut done, mut tip_now) = (vec![false; n], vec![false; n]);
     for step in 0..total {
         controller.act(env.observations().0, n, &mut actions);
+        check_actions(&actions, step)?;
         let out = env.step(&actions);
         for i in 0..n {
             done[i] = out.terminated[i] || out.truncated[i];
@@ -366,6 +390,7 @@ pub fn run_success(
     let mut step = 0;
     while remaining > 0 && step < max_steps {
         controller.act(env.observations().0, n, &mut actions);
+        check_actions(&actions, step)?;
         let out = env.step(&actions);
         for i in 0..n {
             timed_out[i] = out.terminated[i] || out.truncated[i];

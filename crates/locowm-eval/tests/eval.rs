@@ -152,8 +152,27 @@ fn mismatched_controllers_are_rejected() {
         speed: f32::NAN,
         ..one_trial()
     };
-    let e = run_flat(&mut Stand, model, &nan, &mut |_, _| {}).unwrap_err();
+    let e = run_flat(&mut Stand, model.clone(), &nan, &mut |_, _| {}).unwrap_err();
     assert!(e.to_string().contains("speed"), "{e}");
+    // issue 19, item 4: a controller that emits NaN gets no table, not a pass
+    struct Nan;
+    impl Controller for Nan {
+        fn obs_dim(&self) -> usize {
+            262
+        }
+        fn action_dim(&self) -> usize {
+            16
+        }
+        fn act(&mut self, _: &[f32], batch: usize, actions: &mut [f32]) {
+            actions[..batch * 16].fill(0.0);
+            actions[batch * 16 - 3] = f32::NAN;
+        }
+    }
+    let e = run_success(&mut Nan, model, &one_trial(), &mut |_, _| {}).unwrap_err();
+    assert!(
+        matches!(e, EvalError::NonFiniteAction { trial: 15, step: 0, .. }),
+        "{e}"
+    );
 }
 
 fn tmp(name: &str) -> PathBuf {

@@ -355,3 +355,23 @@ mass = [0.2, 1.0]
         .to_string();
     assert!(err.contains("radios"), "{err}");
 }
+
+/// Issue 19, item 10: assets are found from the current directory (or `LOCOWM_ROOT`), not
+/// only through the path the binary was compiled at, and the source is named.
+#[test]
+fn issue_19_assets_resolve_at_run_time() {
+    let (root, how) = locowm_sim::workspace_root();
+    assert!(root.join("assets/go2w.urdf").is_file(), "{}", root.display());
+    if std::env::var_os("LOCOWM_ROOT").is_none() {
+        // cargo runs tests in the crate's folder, below the workspace root
+        assert_eq!(how, "the current directory");
+        assert_eq!(
+            root.canonicalize().unwrap(),
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../..")
+                .canonicalize()
+                .unwrap()
+        );
+    }
+    assert_eq!(locowm_sim::default_urdf(), root.join("assets/go2w.urdf"));
+}
