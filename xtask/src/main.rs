@@ -50,6 +50,11 @@ commands:
                       (H = 5) and the Recon model trained on the same rollouts; run directory
                       with config, git revision, CSV and MCAP logs, the learning curve (PNG,
                       SVG), checkpoint/ and best/ each swapped in whole with a sha256 manifest
+  train-stage2 --variant locowm|react|recon [--stage1 <dir>] [--config configs/stage2-<profile>.toml]
+             [--out runs/<name>] [--resume] [--iterations N]
+                      Stage 2: a zero-initialised residual adapter on the frozen Stage-1 base
+                      policy (and world model, zeros, or Recon model), PPO on the transport task;
+                      the same run directory, logs and checkpoints as Stage 1
   learning-curve --run <dir>
                       redraws a run's learning_curve.png|svg from its log.csv (and
                       validation.csv), in Rust with a bundled font
@@ -98,6 +103,7 @@ fn run() -> Result<()> {
         "bench" => bench::run(rest),
         "check-figures" => check::run(rest),
         "learning-curve" => train::curve(rest),
+        "train-stage2" => train::stage2(rest),
         "train-stage1" => train::run(rest),
         "eval" => eval::run(rest),
         "reproduce-tables" => reproduce::run(rest),

@@ -80,6 +80,54 @@ pub(crate) fn curve(args: &[String]) -> Result<()> {
     Ok(())
 }
 
+/// The Stage-2 profile the main job trains with.
+pub(crate) const STAGE2_QUICK: &str = "configs/stage2-quick.toml";
+
+/// `cargo xtask train-stage2 --variant locowm|react|recon [--stage1 DIR] [--config FILE]
+/// [--out DIR] [--resume] [--iterations N]`: a residual adapter on a frozen Stage-1
+/// checkpoint, through `locowm_train::stage2::train_stage2`.
+pub(crate) fn stage2(args: &[String]) -> Result<()> {
+    use locowm_train::stage2::{Stage2Options, Stage2Profile, Stage2Section, train_stage2};
+    let mut flags = Flags::new(args);
+    let variant: locowm_adapter::checkpoint::Variant = flags
+        .value("--variant")?
+        .ok_or_else(|| anyhow::anyhow!("--variant locowm|react|recon is required"))?
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--variant {e}"))?;
+    let stage1 = PathBuf::from(
+        flags
+            .value("--stage1")?
+            .unwrap_or_else(|| "assets/checkpoints/stage1".into()),
+    );
+    let config = PathBuf::from(flags.value("--config")?.unwrap_or_else(|| STAGE2_QUICK.into()));
+    let out = flags.value("--out")?.map(PathBuf::from);
+    let resume = flags.switch("--resume");
+    let iterations: Option<u64> = flags.parsed("--iterations")?;
+    flags.finish()?;
+    let config = crate::paths::resolve(&config)?;
+    let stage1 = crate::paths::resolve(&stage1)?;
+    let mut profile = Stage2Profile::from_toml_file(&config)?;
+    if let Some(n) = iterations {
+        profile.run.iterations = n;
+    }
+    profile.stage2 = Some(Stage2Section { variant, stage1 });
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("stage2-{}", variant.name())));
+    let opts = Stage2Options {
+        out,
+        resume,
+        command: std::env::args().collect(),
+        stop_after: None,
+    };
+    let done = train_stage2(&profile, &opts, &mut Bars::default())?;
+    eprintln!(
+        "done: {} iterations, {} env steps in {}",
+        done.iterations,
+        done.env_steps,
+        opts.out.display()
+    );
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -92,6 +140,10 @@ mod tests {
         assert!(e(&["--config", "/no/such.toml"]).contains("/no/such.toml"));
         assert!(e(&["--frobnicate"]).contains("--frobnicate"));
         assert!(crate::error_of(curve, &[]).contains("--run"));
+        let s2 = |a: &[&str]| crate::error_of(stage2, a);
+        assert!(s2(&[]).contains("--variant"));
+        assert!(s2(&["--variant", "wm"]).contains("expected locowm, react or recon"));
+        assert!(s2(&["--variant", "react", "--config", "/no/such.toml"]).contains("/no/such.toml"));
         assert!(crate::error_of(curve, &["--run", "/no/such/run"]).contains("/no/such/run/log.csv"));
     }
 }

@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use locowm_nn::{Mlp, atomic_write};
-use locowm_spec::{ACTIONS, POLICY_OBS, SUBSTATE};
+use locowm_spec::{ACTIONS, POLICY_OBS};
 use locowm_wm::{SubstatePredictor, WorldModel};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -50,6 +50,59 @@ pub enum Verify {
     Manifest,
     /// Load the files as they are (`--no-verify`): for a directory assembled by hand.
     Skip,
+}
+
+/// The Stage-2 adapter variants: what the residual reads besides o_t and a_b.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// The frozen world model's forecast ẑ_{t+1..t+5} (45 values): the paper's method.
+    Locowm,
+    /// 45 zeros in its place: a reactive residual.
+    React,
+    /// The Stage-1 Recon model's reconstruction of the current substate (9 values).
+    Recon,
+}
+
+impl Variant {
+    /// Every variant.
+    pub const ALL: [Variant; 3] = [Variant::Locowm, Variant::React, Variant::Recon];
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Locowm => "locowm",
+            Variant::React => "react",
+            Variant::Recon => "recon",
+        }
+    }
+
+    /// Its label in tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            Variant::Locowm => "LocoWM",
+            Variant::React => "React",
+            Variant::Recon => "Recon",
+        }
+    }
+
+    /// The adapter's input width: o_t ‖ a_b ‖ (forecast | zeros | reconstruction).
+    pub fn adapter_inputs(self) -> usize {
+        match self {
+            Variant::Locowm | Variant::React => locowm_spec::ADAPTER_IN,
+            Variant::Recon => locowm_spec::RECON_ADAPTER_IN,
+        }
+    }
+}
+
+impl std::str::FromStr for Variant {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Variant::ALL
+            .into_iter()
+            .find(|v| v.name() == s)
+            .ok_or_else(|| format!("{s:?}: expected locowm, react or recon"))
+    }
 }
 
 /// How a checkpoint's policy was selected among a run's checkpoints (`[select]`).
@@ -168,6 +221,9 @@ pub struct Manifest {
     /// `train-wm --normalize-input`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub normalize_input: Option<bool>,
+    /// A Stage-2 adapter: which variant, so the loader builds the right controller.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variant: Option<Variant>,
 }
 
 /// sha256 of `bytes`, lower-case hex.
@@ -378,26 +434,61 @@ impl std::fmt::Debug for LoadedController {
     }
 }
 
-/// Loads the controller in `dir`: the base policy alone, or base + world model + adapter.
+/// Loads the controller in `dir`: the base policy alone, or a Stage-2 composition of base,
+/// predictor and adapter — the manifest's `variant` says which predictor (a directory with an
+/// adapter and no variant is LocoWM, as before variants existed).
 pub fn load_controller(dir: &Path, verify: Verify) -> Result<LoadedController, CheckpointError> {
     let ck = CheckpointDir::open(dir, verify)?;
     let method = ck.manifest.as_ref().and_then(|m| m.method.clone());
     let actor = ck.actor()?;
-    if !dir.join("adapter.safetensors").exists() {
+    let variant = ck.manifest.as_ref().and_then(|m| m.variant);
+    if variant.is_none() && !dir.join("adapter.safetensors").exists() {
         return Ok(LoadedController {
             label: method.unwrap_or_else(|| "Base Policy".into()),
             dir: dir.to_path_buf(),
             controller: Box::new(MlpController::new(actor)),
         });
     }
-    let wm = ck.substate_model("world_model.safetensors")?;
-    let fd = wm.horizon() * SUBSTATE;
-    let adapter = ck.mlp("adapter.safetensors", "adapter", POLICY_OBS + ACTIONS + fd, ACTIONS)?;
+    let variant = variant.unwrap_or(Variant::Locowm);
+    let adapter = ck.mlp("adapter.safetensors", "adapter", variant.adapter_inputs(), ACTIONS)?;
+    let controller: Box<dyn Controller + Send> = match variant {
+        Variant::Locowm => {
+            let wm = ck.substate_model("world_model.safetensors")?;
+            check_horizon(&ck, "world_model.safetensors", &wm, locowm_spec::HORIZON)?;
+            Box::new(ResidualController::new(actor, wm, adapter))
+        }
+        Variant::Recon => {
+            let recon = ck.substate_model("recon_model.safetensors")?;
+            check_horizon(&ck, "recon_model.safetensors", &recon, 1)?;
+            Box::new(ResidualController::new(actor, recon, adapter))
+        }
+        Variant::React => Box::new(ResidualController::new(actor, react_forecast(), adapter)),
+    };
     Ok(LoadedController {
-        label: method.unwrap_or_else(|| "LocoWM".into()),
+        label: method.unwrap_or_else(|| variant.label().into()),
         dir: dir.to_path_buf(),
-        controller: Box::new(ResidualController::new(actor, wm, adapter)),
+        controller,
     })
+}
+
+/// React's predictor: H = 5 steps of zeros.
+pub fn react_forecast() -> crate::ZeroForecast {
+    crate::ZeroForecast {
+        horizon: locowm_spec::HORIZON,
+        obs_dim: POLICY_OBS,
+        action_dim: ACTIONS,
+    }
+}
+
+fn check_horizon(ck: &CheckpointDir, file: &str, m: &WorldModel, want: usize) -> Result<(), CheckpointError> {
+    if m.horizon() != want {
+        return Err(err(
+            &ck.dir.join(file),
+            "horizon",
+            format!("expected {want} forecast step(s), found {}", m.horizon()),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

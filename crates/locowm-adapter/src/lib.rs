@@ -133,6 +133,33 @@ impl<W: SubstatePredictor> Controller for ResidualController<W> {
     }
 }
 
+/// React's forecast: `H × 9` zeros, whatever the observation (the adapter's input width stays
+/// that of LocoWM's, 323).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ZeroForecast {
+    /// Forecast horizon H.
+    pub horizon: usize,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width.
+    pub action_dim: usize,
+}
+
+impl SubstatePredictor for ZeroForecast {
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    fn predict(&mut self, _: &[f32], _: &[f32], batch: usize, out: &mut [f32]) {
+        out[..batch * self.horizon * locowm_wm::SUBSTATE_DIM].fill(0.0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

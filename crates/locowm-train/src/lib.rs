@@ -6,7 +6,8 @@
 //! checkpoint selection and resume ([`ppo_run`]) — and Stage 1 built on it ([`stage1`]: the
 //! base policy with the world model and the Recon model, [`replay`], the world-model
 //! [`polish`], its held-out measure [`wm_eval`]). Rollouts of a frozen controller go through
-//! [`rollout`], on the simulator seen as a PPO environment ([`sim_env`]).
+//! [`rollout`], on the simulator seen as a PPO environment ([`sim_env`]). Stage 2 ([`stage2`]:
+//! the residual adapter, React and Recon) runs on the same loop with its composed actor-critic.
 //!
 //! It uses locowm-eval for the flat-ground validation drives that select a checkpoint; the
 //! evaluation crate knows nothing of training. The command line lives in xtask, which only
@@ -26,6 +27,7 @@ pub mod rollout;
 pub mod run_dir;
 pub mod sim_env;
 pub mod stage1;
+pub mod stage2;
 pub mod wm_eval;
 
 pub use error::TrainError;

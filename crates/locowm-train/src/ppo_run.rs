@@ -50,7 +50,7 @@ pub trait StageHooks<A: ActorCritic> {
     /// Called after every environment step of a rollout.
     fn on_step(&mut self, t: usize, info: &SimStepInfo);
     /// Called after the PPO update of each iteration: the stage's own training.
-    fn after_update(&mut self, runner: &OnPolicyRunner<SimEnv, A>) -> Result<StageStep, TrainError>;
+    fn after_update(&mut self, runner: &mut OnPolicyRunner<SimEnv, A>) -> Result<StageStep, TrainError>;
     /// Writes the policy and the stage's files into a checkpoint directory (`state`: the
     /// resume state's directory, else a `best/` export); returns their names, to be hashed.
     fn write_files(

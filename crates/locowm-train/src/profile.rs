@@ -330,7 +330,8 @@ impl Profile {
     }
 }
 
-fn first_difference(a: &toml::Value, b: &toml::Value, at: String) -> Option<String> {
+/// The path of the first value in which two TOML trees differ.
+pub(crate) fn first_difference(a: &toml::Value, b: &toml::Value, at: String) -> Option<String> {
     match (a, b) {
         (toml::Value::Table(x), toml::Value::Table(y)) => {
             let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();

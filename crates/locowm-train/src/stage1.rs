@@ -152,7 +152,7 @@ impl StageHooks<MlpActorCritic> for Stage1Hooks {
         self.recorded[t * w..(t + 1) * w].copy_from_slice(&info.wm_target);
     }
 
-    fn after_update(&mut self, runner: &OnPolicyRunner<SimEnv, MlpActorCritic>) -> Result<StageStep, TrainError> {
+    fn after_update(&mut self, runner: &mut OnPolicyRunner<SimEnv, MlpActorCritic>) -> Result<StageStep, TrainError> {
         let t0 = std::time::Instant::now();
         let n = self.profile.run.num_envs;
         let (wm, recon) = (&mut self.wm, &mut self.recon);

@@ -269,7 +269,7 @@ impl StageHooks<locowm_ppo::MlpActorCritic> for NanAt {
     }
     fn after_update(
         &mut self,
-        runner: &locowm_ppo::OnPolicyRunner<locowm_train::sim_env::SimEnv, locowm_ppo::MlpActorCritic>,
+        runner: &mut locowm_ppo::OnPolicyRunner<locowm_train::sim_env::SimEnv, locowm_ppo::MlpActorCritic>,
     ) -> Result<StageStep, TrainError> {
         let mut step = self.inner.after_update(runner)?;
         if runner.iteration == self.at {
@@ -350,4 +350,246 @@ fn tiny_profile() -> Profile {
     let text = "[run]\nnum_envs = 4\niterations = 4\nsave_every = 2\nseed = 3\nactor_hidden = [32]\ncritic_hidden = [32]\n\
                 [env]\nterrain = \"flat\"\n[ppo]\nsteps_per_env = 8\nminibatches = 2\nepochs = 1\n";
     Profile::from_toml_str(text, "tiny.toml").unwrap()
+}
+
+// ---- Stage 2 -------------------------------------------------------------------------------
+
+use locowm_adapter::checkpoint::{CheckpointDir, Variant, load_controller, react_forecast};
+use locowm_ppo::ActorCritic;
+use locowm_train::stage2::{ResidualActorCritic, Stage2Options, Stage2Profile, Stage2Section, train_stage2};
+
+fn committed_stage1() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/checkpoints/stage1")
+}
+
+/// Observations of a few robots of the transport task, a few steps in.
+fn transport_obs(n: usize) -> (Vec<f32>, Vec<f32>) {
+    let model = locowm_sim::RobotModel::load(&locowm_sim::default_urdf()).unwrap();
+    let cfg = locowm_sim::EnvConfig {
+        task: locowm_sim::Task::Transport,
+        terrain: locowm_sim::TerrainChoice::Flat,
+        ..Default::default()
+    };
+    let mut env = locowm_sim::Go2wVecEnv::new(cfg, model, n);
+    env.reset(5);
+    for _ in 0..3 {
+        env.step(&vec![0.1; n * 16]);
+    }
+    let (o, c) = env.observations();
+    (o.to_vec(), c.to_vec())
+}
+
+fn compose<P: locowm_wm::SubstatePredictor>(predictor: P) -> ResidualActorCritic<P> {
+    let base = CheckpointDir::open(&committed_stage1(), Verify::Manifest)
+        .unwrap()
+        .actor()
+        .unwrap();
+    let mut rng = <locowm_nn::Rng as locowm_nn::SeedableRng>::seed_from_u64(9);
+    ResidualActorCritic::new(base, predictor, &[256, 128], 488, &[512, 256, 128], 1.0, &mut rng)
+}
+
+/// At initialisation the composed mean is the base action, bit for bit, for every variant;
+/// React's forecast input is exactly zero; Recon's adapter reads 287 values; log σ starts at 0.
+#[test]
+fn stage2_composed_mean_is_the_base_action_at_init() {
+    let ck = CheckpointDir::open(&committed_stage1(), Verify::Manifest).unwrap();
+    let (obs, critic) = transport_obs(8);
+    let mut base = locowm_adapter::MlpController::new(ck.actor().unwrap());
+    let mut want = vec![0.0; 8 * 16];
+    locowm_adapter::Controller::act(&mut base, &obs, 8, &mut want);
+    let check = |ac: &mut dyn ActorCritic| {
+        let (mut mean, mut value) = (vec![0.0; 8 * 16], vec![0.0; 8]);
+        ac.act(&obs, &critic, 8, &mut mean, &mut value);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&mean), bits(&want), "the composed mean is not the base action");
+        assert!(ac.gaussian().param.iter().all(|&p| p == 0.0), "log σ starts at 0");
+    };
+    let mut wm = compose(ck.substate_model("world_model.safetensors").unwrap());
+    check(&mut wm);
+    assert_eq!(wm.adapter.input_dim(), 323);
+    let mut react = compose(react_forecast());
+    check(&mut react);
+    assert_eq!(react.adapter.input_dim(), 323);
+    let input = react.adapter_input();
+    assert!(
+        input
+            .chunks(323)
+            .all(|row| row[278..].iter().all(|&v| v.to_bits() == 0))
+    );
+    let mut recon = compose(ck.substate_model("recon_model.safetensors").unwrap());
+    check(&mut recon);
+    assert_eq!(recon.adapter.input_dim(), 287);
+    assert_eq!(Variant::Recon.adapter_inputs(), 287);
+}
+
+/// The composed actor's trainable gradients against finite differences (adapter weights
+/// made non-zero first, so every layer's gradient is tested).
+#[test]
+fn stage2_gradients_match_finite_differences() {
+    let mut rng = <locowm_nn::Rng as locowm_nn::SeedableRng>::seed_from_u64(3);
+    let base = locowm_nn::Mlp::new(&locowm_nn::MlpConfig::new(&[6, 8, 3]), &mut rng);
+    let wm = locowm_wm::WorldModel::init(6, 3, &[8], 2, 4);
+    let mut ac = ResidualActorCritic::new(base, wm, &[7], 5, &[4], 1.0, &mut rng);
+    for (k, p) in ac.adapter.params_mut().iter_mut().enumerate() {
+        *p = 0.3 * ((k as f32 * 0.37).sin());
+    }
+    let batch = 4;
+    let obs: Vec<f32> = (0..batch * 6).map(|k| (k as f32 * 0.21).cos()).collect();
+    let critic: Vec<f32> = (0..batch * 5).map(|k| (k as f32 * 0.13).sin()).collect();
+    let w: Vec<f32> = (0..batch * 3).map(|k| 0.5 + (k as f32 * 0.7).sin()).collect();
+    let loss = |ac: &mut ResidualActorCritic<locowm_wm::WorldModel>| -> f64 {
+        let (m, _) = ac.forward_train(&obs, &critic, batch);
+        m.iter().zip(&w).map(|(a, b)| f64::from(*a) * f64::from(*b)).sum()
+    };
+    loss(&mut ac);
+    ac.backward(&w, &vec![0.0; batch], &[0.0; 3]);
+    let grads: Vec<f32> = ac.param_groups()[0].1.to_vec();
+    let n = ac.adapter.params().len();
+    for k in (0..n).step_by(7) {
+        let keep = ac.adapter.params()[k];
+        let eps = 1e-2;
+        ac.adapter.params_mut()[k] = keep + eps;
+        let up = loss(&mut ac);
+        ac.adapter.params_mut()[k] = keep - eps;
+        let down = loss(&mut ac);
+        ac.adapter.params_mut()[k] = keep;
+        let fd = (up - down) / (2.0 * f64::from(eps));
+        let g = f64::from(grads[k]);
+        assert!(
+            (fd - g).abs() <= 2e-3 + 2e-2 * g.abs(),
+            "param {k}: backward {g}, finite difference {fd}"
+        );
+    }
+}
+
+fn stage2_profile(variant: Variant, iterations: u64) -> Stage2Profile {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/stage2-smoke.toml");
+    let mut p = Stage2Profile::from_toml_file(Path::new(path)).unwrap();
+    p.run.iterations = iterations;
+    p.stage2 = Some(Stage2Section {
+        variant,
+        stage1: committed_stage1(),
+    });
+    p
+}
+
+fn s2opts(out: &Path, resume: bool, stop_after: Option<u64>) -> Stage2Options {
+    Stage2Options {
+        out: out.to_path_buf(),
+        resume,
+        command: vec!["test".into()],
+        stop_after,
+    }
+}
+
+fn sha_of(path: &Path) -> String {
+    locowm_adapter::checkpoint::sha256_hex(&std::fs::read(path).unwrap())
+}
+
+/// The smoke profile trains LocoWM with a stop between checkpoints and a resume: the
+/// residual is no longer zero, the run resumed, every iteration is logged once, the frozen
+/// files are the Stage-1 ones byte for byte, and `best/` loads as a LocoWM controller. React and Recon run a
+/// checkpoint's worth each and load with their own predictors.
+#[test]
+fn stage2_smoke_learns_and_resumes() {
+    let dir = tmp("stage2");
+    let profile = stage2_profile(Variant::Locowm, 30);
+    let first = train_stage2(&profile, &s2opts(&dir, false, Some(15)), &mut Quiet).unwrap();
+    assert_eq!(first.stopped_at, Some(15));
+    let done = train_stage2(&profile, &s2opts(&dir, true, None), &mut Quiet).unwrap();
+    assert_eq!(done.iterations, 30);
+    assert!(dir.join("resume-1.json").is_file(), "the run resumed");
+    let log = LogTable::read(&dir.join("log.csv")).unwrap();
+    let its: Vec<u64> = log.column("iteration").unwrap().iter().map(|&i| i as u64).collect();
+    assert_eq!(its, (0..30).collect::<Vec<_>>());
+    let rms = log.column("residual_rms").unwrap();
+    assert!(rms[rms.len() - 1] > 1e-4, "the residual stayed zero: {rms:?}");
+    // episodes end (4 s episodes), so the return is measured; whether it rises is a question
+    // for a run longer than CI affords (at 30 iterations it has not yet: issue 17's note)
+    let returns = log.column("mean_return").unwrap();
+    assert!(returns.iter().filter(|r| r.is_finite()).count() >= 10, "{returns:?}");
+    // the frozen parts in the checkpoint are the Stage-1 files, byte for byte
+    for f in ["actor.safetensors", "world_model.safetensors"] {
+        assert_eq!(
+            sha_of(&dir.join("checkpoint").join(f)),
+            sha_of(&committed_stage1().join(f)),
+            "{f}"
+        );
+    }
+    let best = load_controller(&dir.join("best"), Verify::Manifest).unwrap();
+    assert_eq!(best.label, "LocoWM");
+    let (obs, _) = transport_obs(2);
+    let mut c = best.controller;
+    let mut a = vec![0.0; 32];
+    c.act(&obs, 2, &mut a);
+    assert!(a.iter().all(|v| v.is_finite()));
+    let _ = std::fs::remove_dir_all(&dir);
+    for (variant, file) in [
+        (Variant::React, None),
+        (Variant::Recon, Some("recon_model.safetensors")),
+    ] {
+        let d = tmp(variant.name());
+        train_stage2(&stage2_profile(variant, 10), &s2opts(&d, false, None), &mut Quiet).unwrap();
+        let m = Manifest::read(&d.join("checkpoint")).unwrap();
+        assert_eq!(m.variant, Some(variant));
+        assert!(!m.sha256.contains_key("world_model.safetensors"));
+        if let Some(f) = file {
+            assert_eq!(
+                sha_of(&d.join("checkpoint").join(f)),
+                sha_of(&committed_stage1().join(f))
+            );
+        }
+        let c = load_controller(&d.join("checkpoint"), Verify::Manifest).unwrap();
+        assert_eq!(c.label, variant.label());
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
+
+/// Training changes only the adapter, the critic and log σ: the frozen base policy and world
+/// model hash the same after PPO updates, and the optimiser's groups are exactly those three.
+#[test]
+fn stage2_trains_only_the_adapter_critic_and_log_std() {
+    let ck = CheckpointDir::open(&committed_stage1(), Verify::Manifest).unwrap();
+    let wm = ck.substate_model("world_model.safetensors").unwrap();
+    let ac = compose(wm);
+    let model = locowm_sim::RobotModel::load(&locowm_sim::default_urdf()).unwrap();
+    let cfg = locowm_sim::EnvConfig {
+        task: locowm_sim::Task::Transport,
+        terrain: locowm_sim::TerrainChoice::Flat,
+        ..Default::default()
+    };
+    let env = SimEnv::new(locowm_sim::Go2wVecEnv::new(cfg, model, 4));
+    let ppo = locowm_ppo::PpoConfig {
+        steps_per_env: 8,
+        minibatches: 2,
+        epochs: 2,
+        ..Default::default()
+    };
+    let mut runner = locowm_ppo::OnPolicyRunner::new(env, ac, ppo, 0);
+    let hash =
+        |v: &[f32]| locowm_adapter::checkpoint::sha256_hex(&v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<_>>());
+    let (base0, wm0, adapter0) = (
+        hash(runner.ac.base.params()),
+        hash(runner.ac.predictor.net.params()),
+        hash(runner.ac.adapter.params()),
+    );
+    let sizes: Vec<usize> = runner
+        .ac
+        .param_groups()
+        .iter()
+        .map(|(p, g)| {
+            assert_eq!(p.len(), g.len());
+            p.len()
+        })
+        .collect();
+    assert_eq!(
+        sizes,
+        [runner.ac.adapter.params().len(), runner.ac.critic.params().len(), 16]
+    );
+    for _ in 0..2 {
+        runner.iterate();
+    }
+    assert_eq!(hash(runner.ac.base.params()), base0, "the base policy changed");
+    assert_eq!(hash(runner.ac.predictor.net.params()), wm0, "the world model changed");
+    assert_ne!(hash(runner.ac.adapter.params()), adapter0, "the adapter did not train");
 }
