@@ -108,6 +108,112 @@ impl Running {
     }
 }
 
+/// Gravity in the ideal-tilt formulas (reference §6).
+pub const G: f32 = 9.81;
+/// Dead band on the filtered horizontal acceleration, m/s² (reference §6).
+pub const IDEAL_DEAD_BAND: f32 = 0.1;
+/// Gain on the filtered horizontal acceleration (reference §6).
+pub const IDEAL_GAIN: f32 = 1.5;
+
+/// The ideal pitch θ* (rad) for a filtered forward acceleration `a_x` (world frame, m/s²):
+/// the platform normal along −g_ideal = (1.5·a_x, 9.81) normalised, i.e. θ* = atan(1.5·a_x / g),
+/// with |a_x| < 0.1 m/s² read as 0 (reference §6; positive: nose down, leaning into a forward
+/// acceleration, the sign of `roll_pitch`'s pitch).
+pub fn ideal_pitch(a_x: f32) -> f32 {
+    let a = if a_x.abs() < IDEAL_DEAD_BAND {
+        0.0
+    } else {
+        IDEAL_GAIN * a_x
+    };
+    (a / G).atan()
+}
+
+/// Pearson correlation of two equally long signals; `None` with fewer than two samples or a
+/// constant signal.
+pub fn correlation(x: &[f32], y: &[f32]) -> Option<f32> {
+    assert_eq!(x.len(), y.len(), "signals of equal length");
+    let n = x.len();
+    if n < 2 {
+        return None;
+    }
+    let mean = |v: &[f32]| v.iter().map(|&a| f64::from(a)).sum::<f64>() / n as f64;
+    let (mx, my) = (mean(x), mean(y));
+    let (mut sxy, mut sxx, mut syy) = (0.0f64, 0.0f64, 0.0f64);
+    for (&a, &b) in x.iter().zip(y) {
+        let (dx, dy) = (f64::from(a) - mx, f64::from(b) - my);
+        sxy += dx * dy;
+        sxx += dx * dx;
+        syy += dy * dy;
+    }
+    (sxx > 0.0 && syy > 0.0).then(|| (sxy / (sxx * syy).sqrt()) as f32)
+}
+
+/// The lag `k` in `−max_lag..=max_lag` (samples) that maximises the correlation of `x[t]`
+/// with `y[t + k]` over their overlap, and that correlation: a positive `k` means `y` follows
+/// `x` by `k` samples. `None` when no lag leaves two samples of overlap with variance.
+pub fn best_lag(x: &[f32], y: &[f32], max_lag: usize) -> Option<(i32, f32)> {
+    assert_eq!(x.len(), y.len(), "signals of equal length");
+    let n = x.len() as i64;
+    let m = max_lag as i64;
+    let mut best: Option<(i32, f32)> = None;
+    for k in -m..=m {
+        let (xs, ys) = if k >= 0 {
+            let k = (k.min(n)) as usize;
+            (&x[..x.len() - k], &y[k..])
+        } else {
+            let k = ((-k).min(n)) as usize;
+            (&x[k..], &y[..y.len() - k])
+        };
+        if let Some(c) = correlation(xs, ys)
+            && best.is_none_or(|(_, b)| c > b)
+        {
+            best = Some((k as i32, c));
+        }
+    }
+    best
+}
+
+/// Where a success-rate curve over increasing forces crosses 50 %.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Envelope {
+    /// Already below 50 % at the smallest force.
+    Below(f32),
+    /// Crosses 50 % at this force (linear interpolation between the two grid forces).
+    At(f32),
+    /// At or above 50 % up to the largest force.
+    Above(f32),
+}
+
+/// The 50 % envelope of `rates` (0..=1) over the increasing `forces`.
+///
+/// # Panics
+/// If the slices differ in length or are empty.
+pub fn envelope_50(forces: &[f32], rates: &[f32]) -> Envelope {
+    assert!(!forces.is_empty() && forces.len() == rates.len(), "one rate per force");
+    if rates[0] < 0.5 {
+        return Envelope::Below(forces[0]);
+    }
+    for i in 1..forces.len() {
+        if rates[i] < 0.5 {
+            let (f0, f1, r0, r1) = (forces[i - 1], forces[i], rates[i - 1], rates[i]);
+            return Envelope::At(f0 + (f1 - f0) * (r0 - 0.5) / (r0 - r1));
+        }
+    }
+    Envelope::Above(forces[forces.len() - 1])
+}
+
+/// The bin of a body-frame push direction (rad, 0 = forward, counter-clockwise) among `n`
+/// equal bins centred on `k · 2π / n`.
+///
+/// # Panics
+/// If `n` is 0.
+pub fn direction_bin(angle: f32, n: usize) -> usize {
+    assert!(n > 0, "at least one bin");
+    let width = std::f32::consts::TAU / n as f32;
+    let a = (angle + width / 2.0).rem_euclid(std::f32::consts::TAU);
+    ((a / width) as usize).min(n - 1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -174,5 +280,58 @@ mod tests {
         assert!((a.rms - b.rms).abs() < 1e-6 && a.peak == 2.0 && (a.mean_abs - 0.9).abs() < 1e-6);
         // signed mean (0.5 − 2 + 1.25 + 0 − 0.75) / 5 = −0.2
         assert!((a.mean + 0.2).abs() < 1e-6 && (b.mean + 0.2).abs() < 1e-6);
+    }
+
+    #[test]
+    fn ideal_pitch_by_hand() {
+        assert_eq!(ideal_pitch(0.05), 0.0, "inside the dead band");
+        // 1.5 · 9.81 / 9.81 = 1.5: atan(1.5)
+        assert!((ideal_pitch(9.81) - 1.5f32.atan()).abs() < 1e-6);
+        assert!((ideal_pitch(-2.0) + (3.0f32 / 9.81).atan()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn correlation_and_lag_by_hand() {
+        let x = [1.0, 2.0, 3.0, 4.0];
+        assert!((correlation(&x, &[2.0, 4.0, 6.0, 8.0]).unwrap() - 1.0).abs() < 1e-6);
+        assert!((correlation(&x, &[4.0, 3.0, 2.0, 1.0]).unwrap() + 1.0).abs() < 1e-6);
+        // x = (1, 2, 3), y = (1, 3, 2): Σdx·dy = 1, Σdx² = Σdy² = 2 → r = 0.5
+        assert!((correlation(&[1.0, 2.0, 3.0], &[1.0, 3.0, 2.0]).unwrap() - 0.5).abs() < 1e-6);
+        assert_eq!(correlation(&x, &[1.0; 4]), None, "a constant signal");
+        assert_eq!(correlation(&[1.0], &[1.0]), None);
+        // y follows x by 3 samples
+        let x: Vec<f32> = (0..60)
+            .map(|t| (t as f32 * 0.3).sin() + 0.1 * (t as f32 * 1.7).cos())
+            .collect();
+        let mut y = vec![0.0; 60];
+        y[3..].copy_from_slice(&x[..57]);
+        let (lag, c) = best_lag(&x, &y, 6).unwrap();
+        assert_eq!(lag, 3);
+        assert!((c - 1.0).abs() < 1e-5, "{c}");
+        let (lag, _) = best_lag(&y, &x, 6).unwrap();
+        assert_eq!(lag, -3);
+    }
+
+    #[test]
+    fn envelope_by_hand() {
+        let f = [50.0, 100.0, 150.0, 200.0];
+        assert_eq!(envelope_50(&f, &[1.0, 0.75, 0.25, 0.0]), Envelope::At(125.0));
+        assert_eq!(envelope_50(&f, &[1.0, 1.0, 0.6, 0.4]), Envelope::At(175.0));
+        assert_eq!(envelope_50(&f, &[0.4, 0.2, 0.0, 0.0]), Envelope::Below(50.0));
+        assert_eq!(envelope_50(&f, &[1.0, 0.9, 0.5, 0.5]), Envelope::Above(200.0));
+    }
+
+    #[test]
+    fn direction_bins_by_hand() {
+        use std::f32::consts::{FRAC_PI_2, PI};
+        assert_eq!(direction_bin(0.0, 16), 0);
+        assert_eq!(direction_bin(FRAC_PI_2, 4), 1);
+        assert_eq!(direction_bin(PI, 4), 2);
+        assert_eq!(direction_bin(-FRAC_PI_2, 4), 3);
+        // the bin edges sit halfway: just below π/4 is bin 0 of 4, just above is bin 1
+        assert_eq!(direction_bin(PI / 4.0 - 1e-4, 4), 0);
+        assert_eq!(direction_bin(PI / 4.0 + 1e-4, 4), 1);
+        assert_eq!(direction_bin(-1e-4, 16), 0);
+        assert_eq!(direction_bin(7.0 * PI, 2), 1);
     }
 }

@@ -95,11 +95,15 @@ impl RunDir {
         for name in [CHECKPOINT, BEST] {
             dir.repair(name)?;
         }
-        let has_run = dir.path(CHECKPOINT).is_dir() || dir.path("log.csv").exists();
+        let has_checkpoint = dir.path(CHECKPOINT).is_dir();
         match start {
-            Start::Fresh if has_run => Err(TrainError::run_dir(
+            Start::Fresh if has_checkpoint => Err(TrainError::run_dir(
                 root,
                 "already holds a run; pass --resume to continue it or choose another --out",
+            )),
+            Start::Fresh if dir.path("log.csv").exists() => Err(TrainError::run_dir(
+                root,
+                "holds the log of a run that stopped before its first checkpoint; remove the directory or choose another --out",
             )),
             Start::Resume if !dir.path(CHECKPOINT).join(Manifest::FILE).is_file() => Err(TrainError::run_dir(
                 &dir.path(CHECKPOINT),
