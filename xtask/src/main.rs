@@ -55,6 +55,9 @@ commands:
                       Stage 2: a zero-initialised residual adapter on the frozen Stage-1 base
                       policy (and world model, zeros, or Recon model), PPO on the transport task;
                       the same run directory, logs and checkpoints as Stage 1
+  train-e2e [--config configs/e2e-<profile>.toml] [--out runs/<name>] [--resume] [--iterations N]
+                      End-to-End: one policy trained from scratch on the transport task (the
+                      Stage-1 and Stage-2 budgets combined in the quick profile)
   learning-curve --run <dir>
                       redraws a run's learning_curve.png|svg from its log.csv (and
                       validation.csv), in Rust with a bundled font
@@ -66,8 +69,9 @@ commands:
   reproduce-tables [--trials N] [--out results] [--train [--config FILE]]
                       every eval suite (terrain, success, flat) on every committed checkpoint
                       in assets/checkpoints/ (one column per method); --train first trains (or
-                      resumes) Stage 1 with the quick profile in runs/reproduce-stage1 and
-                      evaluates that instead of the committed base policy
+                      resumes) Stage 1 (quick profile) in runs/reproduce-stage1, End-to-End in
+                      runs/reproduce-e2e, and React, Recon and LocoWM on that Stage-1 policy in
+                      runs/reproduce-<variant>, and evaluates those instead
   train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR] [--seed S] [--balance] [--fresh [--normalize-input]]
                       continue training a Stage-1 run's world model and Recon model on fresh
                       rollouts of its frozen base policy (mean action + noise); new checkpoint
@@ -104,6 +108,7 @@ fn run() -> Result<()> {
         "check-figures" => check::run(rest),
         "learning-curve" => train::curve(rest),
         "train-stage2" => train::stage2(rest),
+        "train-e2e" => train::e2e(rest),
         "train-stage1" => train::run(rest),
         "eval" => eval::run(rest),
         "reproduce-tables" => reproduce::run(rest),

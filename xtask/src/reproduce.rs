@@ -1,11 +1,12 @@
 //! `cargo xtask reproduce-tables [--trials N] [--out DIR] [--train [--config FILE]]`: every
 //! evaluation suite on every committed checkpoint under `assets/checkpoints/`, or, with
-//! `--train`, on a Stage-1 run trained (or resumed) first.
+//! `--train`, on runs trained (or resumed) first: Stage 1 (`--config`, default the quick
+//! profile), End-to-End, then React, Recon and LocoWM on that Stage-1 run's selected policy.
 
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
-use locowm_eval::checkpoint::Verify;
+use locowm_eval::checkpoint::{Variant, Verify};
 use locowm_eval::protocol::EvalOptions;
 use locowm_eval::report::Suite;
 
@@ -35,20 +36,41 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         bail!("--config only applies with --train");
     }
     let mut dirs: Vec<(Option<String>, PathBuf)> = Vec::new();
+    let mut trained: Vec<&str> = Vec::new();
     if train {
+        // every run resumes when its checkpoint exists, so rerunning after an interruption
+        // continues where it stopped
+        let resume = |d: &PathBuf| {
+            let r = d.join("checkpoint").is_dir();
+            if r {
+                eprintln!("resuming the run in {}", d.display());
+            }
+            r
+        };
         let config = crate::paths::resolve(&config.unwrap_or_else(|| crate::train::QUICK_PROFILE.into()))?;
         let run_dir = PathBuf::from(TRAIN_RUN);
-        let resume = run_dir.join("checkpoint").is_dir();
-        if resume {
-            eprintln!("resuming the Stage-1 run in {}", run_dir.display());
+        let base = crate::train::train(&config, &run_dir, resume(&run_dir), None)?;
+        dirs.push((Some("Base Policy".into()), base.clone()));
+        trained.push("Base Policy");
+        let e2e = PathBuf::from("runs/reproduce-e2e");
+        let e2e_config = crate::paths::resolve(std::path::Path::new("configs/e2e-quick.toml"))?;
+        dirs.push((
+            Some("End-to-End".into()),
+            crate::train::train_e2e_run(&e2e_config, &e2e, resume(&e2e), None)?,
+        ));
+        trained.push("End-to-End");
+        let s2_config = crate::paths::resolve(std::path::Path::new(crate::train::STAGE2_QUICK))?;
+        for v in [Variant::React, Variant::Recon, Variant::Locowm] {
+            let d = PathBuf::from(format!("runs/reproduce-{}", v.name()));
+            let best = crate::train::train_variant(v, &base, &s2_config, &d, resume(&d), None)?;
+            dirs.push((Some(v.label().into()), best));
+            trained.push(v.label());
         }
-        let best = crate::train::train(&config, &run_dir, resume, None)?;
-        dirs.push((Some("Base Policy".into()), best));
     }
     let root = crate::paths::root().join("assets/checkpoints");
     let mut missing = Vec::new();
     for (label, sub) in METHODS {
-        if train && label == "Base Policy" {
+        if trained.contains(&label) {
             continue;
         }
         let d = root.join(sub);

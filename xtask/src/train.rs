@@ -87,7 +87,6 @@ pub(crate) const STAGE2_QUICK: &str = "configs/stage2-quick.toml";
 /// [--out DIR] [--resume] [--iterations N]`: a residual adapter on a frozen Stage-1
 /// checkpoint, through `locowm_train::stage2::train_stage2`.
 pub(crate) fn stage2(args: &[String]) -> Result<()> {
-    use locowm_train::stage2::{Stage2Options, Stage2Profile, Stage2Section, train_stage2};
     let mut flags = Flags::new(args);
     let variant: locowm_adapter::checkpoint::Variant = flags
         .value("--variant")?
@@ -104,16 +103,39 @@ pub(crate) fn stage2(args: &[String]) -> Result<()> {
     let resume = flags.switch("--resume");
     let iterations: Option<u64> = flags.parsed("--iterations")?;
     flags.finish()?;
-    let config = crate::paths::resolve(&config)?;
-    let stage1 = crate::paths::resolve(&stage1)?;
-    let mut profile = Stage2Profile::from_toml_file(&config)?;
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("stage2-{}", variant.name())));
+    train_variant(
+        variant,
+        &crate::paths::resolve(&stage1)?,
+        &crate::paths::resolve(&config)?,
+        &out,
+        resume,
+        iterations,
+    )?;
+    Ok(())
+}
+
+/// Trains (or resumes) one Stage-2 variant in `out`; returns its selected policy's directory
+/// (`best/`, else the last checkpoint).
+pub(crate) fn train_variant(
+    variant: locowm_adapter::checkpoint::Variant,
+    stage1: &std::path::Path,
+    config: &std::path::Path,
+    out: &std::path::Path,
+    resume: bool,
+    iterations: Option<u64>,
+) -> Result<PathBuf> {
+    use locowm_train::stage2::{Stage2Options, Stage2Profile, Stage2Section, train_stage2};
+    let mut profile = Stage2Profile::from_toml_file(config)?;
     if let Some(n) = iterations {
         profile.run.iterations = n;
     }
-    profile.stage2 = Some(Stage2Section { variant, stage1 });
-    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("stage2-{}", variant.name())));
+    profile.stage2 = Some(Stage2Section {
+        variant,
+        stage1: stage1.to_path_buf(),
+    });
     let opts = Stage2Options {
-        out,
+        out: out.to_path_buf(),
         resume,
         command: std::env::args().collect(),
         stop_after: None,
@@ -123,9 +145,53 @@ pub(crate) fn stage2(args: &[String]) -> Result<()> {
         "done: {} iterations, {} env steps in {}",
         done.iterations,
         done.env_steps,
-        opts.out.display()
+        out.display()
     );
+    Ok(done.best.unwrap_or_else(|| out.join("checkpoint")))
+}
+
+/// `cargo xtask train-e2e [--config FILE] [--out DIR] [--resume] [--iterations N]`: the
+/// End-to-End baseline through `locowm_train::e2e::train_e2e`.
+pub(crate) fn e2e(args: &[String]) -> Result<()> {
+    let mut flags = Flags::new(args);
+    let config = PathBuf::from(
+        flags
+            .value("--config")?
+            .unwrap_or_else(|| "configs/e2e-quick.toml".into()),
+    );
+    let out = PathBuf::from(flags.value("--out")?.unwrap_or_else(|| "runs/e2e".into()));
+    let resume = flags.switch("--resume");
+    let iterations: Option<u64> = flags.parsed("--iterations")?;
+    flags.finish()?;
+    train_e2e_run(&crate::paths::resolve(&config)?, &out, resume, iterations)?;
     Ok(())
+}
+
+/// Trains (or resumes) End-to-End in `out`; returns its selected policy's directory.
+pub(crate) fn train_e2e_run(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    resume: bool,
+    iterations: Option<u64>,
+) -> Result<PathBuf> {
+    let mut profile = Profile::from_toml_file(config)?;
+    if let Some(n) = iterations {
+        profile.run.iterations = n;
+    }
+    let opts = Stage1Options {
+        out: out.to_path_buf(),
+        resume,
+        command: std::env::args().collect(),
+        stop_after: None,
+    };
+    let done = locowm_train::e2e::train_e2e(&profile, &opts, &mut Bars::default())?;
+    eprintln!(
+        "done: {} iterations, {} env steps in {}",
+        done.iterations,
+        done.env_steps,
+        out.display()
+    );
+    Ok(done.best.unwrap_or_else(|| out.join("checkpoint")))
 }
 
 #[cfg(test)]
@@ -140,6 +206,7 @@ mod tests {
         assert!(e(&["--config", "/no/such.toml"]).contains("/no/such.toml"));
         assert!(e(&["--frobnicate"]).contains("--frobnicate"));
         assert!(crate::error_of(curve, &[]).contains("--run"));
+        assert!(crate::error_of(e2e, &["--config", "/no/such.toml"]).contains("/no/such.toml"));
         let s2 = |a: &[&str]| crate::error_of(stage2, a);
         assert!(s2(&[]).contains("--variant"));
         assert!(s2(&["--variant", "wm"]).contains("expected locowm, react or recon"));

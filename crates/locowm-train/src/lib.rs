@@ -7,7 +7,8 @@
 //! base policy with the world model and the Recon model, [`replay`], the world-model
 //! [`polish`], its held-out measure [`wm_eval`]). Rollouts of a frozen controller go through
 //! [`rollout`], on the simulator seen as a PPO environment ([`sim_env`]). Stage 2 ([`stage2`]:
-//! the residual adapter, React and Recon) runs on the same loop with its composed actor-critic.
+//! the residual adapter, React and Recon) runs on the same loop with its composed actor-critic,
+//! and so does End-to-End ([`e2e`]).
 //!
 //! It uses locowm-eval for the flat-ground validation drives that select a checkpoint; the
 //! evaluation crate knows nothing of training. The command line lives in xtask, which only
@@ -16,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod curve;
+pub mod e2e;
 mod error;
 pub mod log;
 pub mod polish;

@@ -593,3 +593,25 @@ fn stage2_trains_only_the_adapter_critic_and_log_std() {
     assert_eq!(hash(runner.ac.predictor.net.params()), wm0, "the world model changed");
     assert_ne!(hash(runner.ac.adapter.params()), adapter0, "the adapter did not train");
 }
+
+/// End-to-End trains on the transport task through the shared loop and its checkpoint loads
+/// as a plain policy labelled "End-to-End"; a locomotion profile is refused.
+#[test]
+fn e2e_smoke_trains_and_loads() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/e2e-smoke.toml");
+    let profile = Profile::from_toml_file(Path::new(path)).unwrap();
+    let dir = tmp("e2e");
+    let done = locowm_train::e2e::train_e2e(&profile, &opts(&dir, false, None), &mut Quiet).unwrap();
+    assert_eq!(done.iterations, 10);
+    let m = Manifest::read(&dir.join("checkpoint")).unwrap();
+    assert_eq!(m.critic.as_ref().unwrap()[0], 488, "the transport critic");
+    let c = load_controller(&dir.join("checkpoint"), Verify::Manifest).unwrap();
+    assert_eq!(c.label, "End-to-End");
+    let _ = std::fs::remove_dir_all(&dir);
+    let e =
+        locowm_train::e2e::train_e2e(&smoke_profile(), &opts(&tmp("e2e-loco"), false, None), &mut Quiet).unwrap_err();
+    assert!(
+        e.to_string().contains("env.task") || e.to_string().contains("wm.polish"),
+        "{e}"
+    );
+}
