@@ -104,6 +104,61 @@ pub(crate) fn evaluate(
     Ok(done.markdown)
 }
 
+/// `cargo xtask task-return --controller <dir> [--controller <label>=<dir> …] [--config
+/// FILE] [--robots N] [--steps N] [--seed S]`: each controller's deterministic return on the
+/// training task of a profile (default: Stage 2's transport task,
+/// `configs/stage2-quick.toml`), so an adapter can be compared with its base policy on the
+/// task it was trained on.
+pub(crate) fn task_return(args: &[String]) -> Result<()> {
+    let mut flags = Flags::new(args);
+    let mut controllers = Vec::new();
+    while let Some(c) = flags.value("--controller")? {
+        controllers.push(parse_controller(&c));
+    }
+    if controllers.is_empty() {
+        bail!("--controller <checkpoint dir> is required");
+    }
+    let config = PathBuf::from(
+        flags
+            .value("--config")?
+            .unwrap_or_else(|| crate::train::STAGE2_QUICK.into()),
+    );
+    let robots: usize = flags.parsed("--robots")?.unwrap_or(64);
+    let steps: usize = flags.parsed("--steps")?.unwrap_or(1000);
+    let seed: u64 = flags.parsed("--seed")?.unwrap_or(7);
+    flags.finish()?;
+    if !(1..=MAX_TRIALS).contains(&robots) || !(1..=100_000).contains(&steps) {
+        bail!("--robots must be 1..={MAX_TRIALS} and --steps 1..=100000");
+    }
+    let env = locowm_train::stage2::Stage2Profile::from_toml_file(&crate::paths::resolve(&config)?)?.env;
+    let mut loaded = load_all(&controllers, Verify::Manifest)?;
+    let model = RobotModel::load(&default_urdf())?;
+    println!("| Method | reward / step | episodes | episode return |\n|---|---:|---:|---:|");
+    for c in &mut loaded {
+        let b = crate::progress::bar(steps as u64, 0, &c.label);
+        let r = locowm_eval::protocol::run_task_return(
+            c.controller.as_mut(),
+            model.clone(),
+            &env,
+            robots,
+            steps,
+            seed,
+            &mut |d, _| b.set_position(d as u64),
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", c.dir.display()))?;
+        b.finish_and_clear();
+        println!(
+            "| {} | {:.4} | {} | {:.2} |",
+            c.label, r.reward_per_step, r.episodes, r.episode_return
+        );
+    }
+    eprintln!(
+        "{robots} robots × {steps} steps, seed {seed}, task of {}",
+        config.display()
+    );
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,5 +209,9 @@ mod tests {
             "{missing}"
         );
         assert!(e(&["--suite", "terrain", "--controller", "x", "--out", "o", "--bogus"]).contains("--bogus"));
+        let t = |a: &[&str]| crate::error_of(task_return, a);
+        assert!(t(&[]).contains("--controller"));
+        assert!(t(&["--controller", "x", "--robots", "0"]).contains("--robots"));
+        assert!(t(&["--controller", "x", "--config", "/no/such.toml"]).contains("/no/such.toml"));
     }
 }

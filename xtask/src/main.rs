@@ -58,6 +58,10 @@ commands:
   train-e2e [--config configs/e2e-<profile>.toml] [--out runs/<name>] [--resume] [--iterations N]
                       End-to-End: one policy trained from scratch on the transport task (the
                       Stage-1 and Stage-2 budgets combined in the quick profile)
+  task-return --controller <dir> [--controller <label>=<dir> ...] [--config FILE] [--robots N]
+              [--steps N] [--seed S]
+                      each controller's deterministic return on a profile's training task
+                      (default the Stage-2 transport task): an adapter against its base policy
   learning-curve --run <dir>
                       redraws a run's learning_curve.png|svg from its log.csv (and
                       validation.csv), in Rust with a bundled font
@@ -109,6 +113,7 @@ fn run() -> Result<()> {
         "learning-curve" => train::curve(rest),
         "train-stage2" => train::stage2(rest),
         "train-e2e" => train::e2e(rest),
+        "task-return" => eval::task_return(rest),
         "train-stage1" => train::run(rest),
         "eval" => eval::run(rest),
         "reproduce-tables" => reproduce::run(rest),

@@ -455,3 +455,73 @@ pub fn run_success(
         })
         .collect())
 }
+
+/// A controller's return on a training task, measured with its deterministic actions.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TaskReturn {
+    /// Robots.
+    pub robots: usize,
+    /// Control steps per robot.
+    pub steps: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Mean reward per robot and step (every step counted, finished episodes or not).
+    pub reward_per_step: f32,
+    /// Episodes that ended within the run.
+    pub episodes: usize,
+    /// Mean return of those episodes (NaN when none ended).
+    pub episode_return: f32,
+}
+
+/// The return of `controller` on the task `cfg` describes (e.g. Stage 2's transport
+/// training task): `robots` robots for `steps` control steps from `seed`, the controller's
+/// own (mean) actions, the task's rewards as PPO sees them. Compares a Stage-2 adapter with
+/// its base policy on the task it was trained on.
+pub fn run_task_return(
+    controller: &mut dyn Controller,
+    model: RobotModel,
+    cfg: &EnvConfig,
+    robots: usize,
+    steps: usize,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<TaskReturn, EvalError> {
+    let opts = EvalOptions {
+        trials: robots,
+        ..EvalOptions::default()
+    };
+    check(controller, &opts)?;
+    let mut env = Go2wVecEnv::new(cfg.clone(), model, robots);
+    env.reset(seed);
+    let mut actions = vec![0.0f32; robots * ACTIONS];
+    let (mut total, mut running) = (0.0f64, vec![0.0f64; robots]);
+    let mut finished = Vec::new();
+    for step in 0..steps {
+        controller.act(env.observations().0, robots, &mut actions);
+        check_actions(&actions, step)?;
+        let out = env.step(&actions);
+        for i in 0..robots {
+            let r = f64::from(out.reward[i]);
+            total += r;
+            running[i] += r;
+            if out.terminated[i] || out.truncated[i] {
+                finished.push(running[i]);
+                running[i] = 0.0;
+            }
+        }
+        progress(step + 1, steps);
+    }
+    let episodes = finished.len();
+    Ok(TaskReturn {
+        robots,
+        steps,
+        seed,
+        reward_per_step: (total / (robots * steps).max(1) as f64) as f32,
+        episodes,
+        episode_return: if episodes == 0 {
+            f32::NAN
+        } else {
+            (finished.iter().sum::<f64>() / episodes as f64) as f32
+        },
+    })
+}

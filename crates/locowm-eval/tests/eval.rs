@@ -364,3 +364,26 @@ fn table_snapshots() {
     assert!(tex.contains("C\\_\\&"), "method names are escaped");
     assert!(tex.contains("\\tb{"), "best values are marked");
 }
+
+/// The task return counts every step's reward and every episode that ended: two robots, 0.5 s
+/// episodes (25 steps) for 60 steps end four episodes; the mean return of those episodes is
+/// 25 steps' worth of the per-step reward's scale.
+#[test]
+fn task_return_counts_steps_and_episodes() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let cfg = locowm_sim::EnvConfig {
+        task: locowm_sim::Task::Transport,
+        terrain: locowm_sim::TerrainChoice::Flat,
+        episode_s: 0.5,
+        random_initial_episode_length: false,
+        ..Default::default()
+    };
+    let mut calls = 0;
+    let r = locowm_eval::protocol::run_task_return(&mut Stand, model, &cfg, 2, 60, 3, &mut |_, _| calls += 1).unwrap();
+    assert_eq!((r.robots, r.steps, r.episodes, calls), (2, 60, 4, 60));
+    assert!(r.reward_per_step.is_finite() && r.episode_return.is_finite(), "{r:?}");
+    assert!(
+        (r.episode_return / 25.0 - r.reward_per_step).abs() < 0.5 * r.reward_per_step.abs().max(0.05),
+        "{r:?}"
+    );
+}
