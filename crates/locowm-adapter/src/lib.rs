@@ -63,6 +63,28 @@ impl Controller for MlpController {
     }
 }
 
+/// The adapter's input rows `[o ‖ a_b ‖ ẑ]` for `batch` rows of the observation, the base
+/// action and the forecast (or zeros, or the reconstruction): the one definition of the layout,
+/// shared by the evaluated controller and the trained one.
+///
+/// # Panics
+/// If `out` is not `batch × (o + a + z)` wide for the three inputs' widths.
+pub fn adapter_input(obs: &[f32], base_action: &[f32], forecast: &[f32], batch: usize, out: &mut [f32]) {
+    let (od, ad, fd) = (
+        obs.len() / batch.max(1),
+        base_action.len() / batch.max(1),
+        forecast.len() / batch.max(1),
+    );
+    let w = od + ad + fd;
+    assert_eq!(out.len(), batch * w, "adapter input buffer");
+    for r in 0..batch {
+        let row = &mut out[r * w..(r + 1) * w];
+        row[..od].copy_from_slice(&obs[r * od..(r + 1) * od]);
+        row[od..od + ad].copy_from_slice(&base_action[r * ad..(r + 1) * ad]);
+        row[od + ad..].copy_from_slice(&forecast[r * fd..(r + 1) * fd]);
+    }
+}
+
 /// `a = a_b + π_r([o, a_b, ẑ])` with ẑ = f(o, a_b) flattened (H·9 values).
 #[derive(Debug)]
 pub struct ResidualController<W: SubstatePredictor> {
@@ -119,13 +141,13 @@ impl<W: SubstatePredictor> Controller for ResidualController<W> {
         self.base.act(obs, batch, &mut self.base_action);
         self.predictor
             .predict(obs, &self.base_action, batch, &mut self.forecast);
-        let w = od + ad + fd;
-        for r in 0..batch {
-            let row = &mut self.input[r * w..(r + 1) * w];
-            row[..od].copy_from_slice(&obs[r * od..(r + 1) * od]);
-            row[od..od + ad].copy_from_slice(&self.base_action[r * ad..(r + 1) * ad]);
-            row[od + ad..].copy_from_slice(&self.forecast[r * fd..(r + 1) * fd]);
-        }
+        adapter_input(
+            &obs[..batch * od],
+            &self.base_action,
+            &self.forecast,
+            batch,
+            &mut self.input,
+        );
         self.adapter.act(&self.input, batch, &mut self.residual);
         for ((a, b), r) in actions.iter_mut().zip(&self.base_action).zip(&self.residual) {
             *a = b + r;

@@ -14,7 +14,7 @@ use crate::error::TrainError;
 use crate::ppo_run::{LoopOutcome, LoopSettings, STATE_FILE, StageHooks, StageStep, run_ppo};
 use crate::profile::Profile;
 use crate::progress::Progress;
-use crate::run_dir::{CHECKPOINT, RunDir, RunRecord, Start, git_revision, write};
+use crate::run_dir::{CHECKPOINT, start_run, write};
 use crate::sim_env::{SimEnv, SimStepInfo};
 use crate::stage1::{Stage1Options, stage1_actor_critic};
 
@@ -78,26 +78,10 @@ pub fn train_e2e(
             "End-to-End has no world model to polish",
         ));
     }
-    let start = if opts.resume { Start::Resume } else { Start::Fresh };
-    let dir = RunDir::open(&opts.out, start)?;
+    let dir = start_run(&opts.out, opts.resume, &profile.to_toml(), &opts.command, |saved| {
+        Ok(Profile::from_toml_file(saved)?.differs_from(profile))
+    })?;
     let ckpt = dir.path(CHECKPOINT);
-    if opts.resume {
-        Manifest::read(&ckpt)?.verify_all(&ckpt)?;
-        let saved = Profile::from_toml_file(&dir.path("config.toml"))?;
-        if let Some(field) = saved.differs_from(profile) {
-            return Err(TrainError::config(
-                dir.path("config.toml").display().to_string(),
-                field,
-                "differs from the profile given to --resume; a resumed run keeps its profile (only run.iterations may change)",
-            ));
-        }
-    }
-    let record = RunRecord {
-        git_revision: git_revision(),
-        command: opts.command.clone(),
-        resumed: opts.resume,
-    };
-    dir.record_start(&profile.to_toml(), &record)?;
     let robot = RobotModel::load(&locowm_sim::default_urdf())?;
     let env = SimEnv::new(Go2wVecEnv::new(
         profile.env.clone(),

@@ -214,39 +214,19 @@ impl Profile {
             .map_err(|e| TrainError::config(origin, format!("env.{}", e.field), e.reason))?;
         self.ppo.validate(origin)?;
         let r = &self.run;
-        if !(1..=MAX_ENVS).contains(&r.num_envs) {
-            return bad(
-                "run.num_envs".into(),
-                format!("must be 1..={MAX_ENVS}, got {}", r.num_envs),
-            );
-        }
-        if !(1..=MAX_ITERATIONS).contains(&r.iterations) {
-            return bad(
-                "run.iterations".into(),
-                format!("must be 1..={MAX_ITERATIONS}, got {}", r.iterations),
-            );
-        }
-        if r.save_every == 0 {
-            return bad("run.save_every".into(), "must be at least 1".into());
-        }
-        for (name, h) in [
-            ("run.actor_hidden", &r.actor_hidden),
-            ("run.critic_hidden", &r.critic_hidden),
-        ] {
-            if h.is_empty() || h.len() > 8 || h.iter().any(|&w| !(1..=4096).contains(&w)) {
-                return bad(name.into(), format!("1 to 8 widths, each 1..=4096, got {h:?}"));
-            }
-        }
-        if !(r.init_std.is_finite() && r.init_std > 0.0 && r.init_std <= 5.0) {
-            return bad("run.init_std".into(), format!("must be in (0, 5], got {}", r.init_std));
-        }
-        let rollout = r.num_envs * self.ppo.steps_per_env;
-        if rollout < self.ppo.minibatches {
-            return bad(
-                "ppo.minibatches".into(),
-                format!("{} exceeds the rollout size {rollout}", self.ppo.minibatches),
-            );
-        }
+        let hidden = [
+            ("run.actor_hidden", &r.actor_hidden[..]),
+            ("run.critic_hidden", &r.critic_hidden[..]),
+        ];
+        let rollout = check_run(
+            origin,
+            r.num_envs,
+            r.iterations,
+            r.save_every,
+            r.init_std,
+            &hidden,
+            &self.ppo,
+        )?;
         let w = &self.wm;
         if !(1..=64).contains(&w.replay) {
             return bad("wm.replay".into(), format!("must be 1..=64 rollouts, got {}", w.replay));
@@ -302,20 +282,7 @@ impl Profile {
                 "needs [select]: the polish trains the selected policy's models".into(),
             );
         }
-        let sel = &self.select;
-        if let Some(v) = sel
-            .speeds
-            .iter()
-            .find(|v| !(v.is_finite() && v.abs() <= 3.0 && **v != 0.0))
-        {
-            return bad(
-                "select.speeds".into(),
-                format!("{v} is not a speed in [−3, 3] m/s other than 0"),
-            );
-        }
-        if !sel.speeds.is_empty() && !(1..=256).contains(&sel.trials) {
-            return bad("select.trials".into(), format!("must be 1..=256, got {}", sel.trials));
-        }
+        check_select(origin, &self.select)?;
         Ok(())
     }
 
@@ -328,6 +295,71 @@ impl Profile {
         let to_value = |p: &Profile| toml::Value::try_from(p).expect("a profile serialises");
         first_difference(&to_value(&a), &to_value(&b), String::new())
     }
+}
+
+/// The `[run]` checks every stage shares (robots, iterations, checkpoints, widths, initial σ,
+/// minibatches against the rollout); returns the rollout size.
+pub(crate) fn check_run(
+    origin: &str,
+    num_envs: usize,
+    iterations: u64,
+    save_every: u64,
+    init_std: f32,
+    hidden: &[(&str, &[usize])],
+    ppo: &PpoConfig,
+) -> Result<usize, TrainError> {
+    let bad = |field: &str, reason: String| Err(TrainError::config(origin, field, reason));
+    if !(1..=MAX_ENVS).contains(&num_envs) {
+        return bad("run.num_envs", format!("must be 1..={MAX_ENVS}, got {num_envs}"));
+    }
+    if !(1..=MAX_ITERATIONS).contains(&iterations) {
+        return bad(
+            "run.iterations",
+            format!("must be 1..={MAX_ITERATIONS}, got {iterations}"),
+        );
+    }
+    if save_every == 0 {
+        return bad("run.save_every", "must be at least 1".into());
+    }
+    for (name, h) in hidden {
+        if h.is_empty() || h.len() > 8 || h.iter().any(|&w| !(1..=4096).contains(&w)) {
+            return bad(name, format!("1 to 8 widths, each 1..=4096, got {h:?}"));
+        }
+    }
+    if !(init_std.is_finite() && init_std > 0.0 && init_std <= 5.0) {
+        return bad("run.init_std", format!("must be in (0, 5], got {init_std}"));
+    }
+    let rollout = num_envs * ppo.steps_per_env;
+    if rollout < ppo.minibatches {
+        return bad(
+            "ppo.minibatches",
+            format!("{} exceeds the rollout size {rollout}", ppo.minibatches),
+        );
+    }
+    Ok(rollout)
+}
+
+/// The `[select]` checks.
+pub(crate) fn check_select(origin: &str, sel: &SelectConfig) -> Result<(), TrainError> {
+    if let Some(v) = sel
+        .speeds
+        .iter()
+        .find(|v| !(v.is_finite() && v.abs() <= 3.0 && **v != 0.0))
+    {
+        return Err(TrainError::config(
+            origin,
+            "select.speeds",
+            format!("{v} is not a speed in [−3, 3] m/s other than 0"),
+        ));
+    }
+    if !sel.speeds.is_empty() && !(1..=256).contains(&sel.trials) {
+        return Err(TrainError::config(
+            origin,
+            "select.trials",
+            format!("must be 1..=256, got {}", sel.trials),
+        ));
+    }
+    Ok(())
 }
 
 /// The path of the first value in which two TOML trees differ.

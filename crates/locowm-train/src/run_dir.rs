@@ -194,6 +194,39 @@ impl RunDir {
     }
 }
 
+/// Opens `out` for a training run — fresh, or resumed from its verified `checkpoint/` — and
+/// records the start. On a resume, `differs(saved_config)` names the first field in which the
+/// profile given differs from the run's `config.toml`; such a resume is refused, naming it,
+/// before anything is written.
+pub fn start_run(
+    out: &Path,
+    resume: bool,
+    config_toml: &str,
+    command: &[String],
+    differs: impl FnOnce(&Path) -> Result<Option<String>, TrainError>,
+) -> Result<RunDir, TrainError> {
+    let dir = RunDir::open(out, if resume { Start::Resume } else { Start::Fresh })?;
+    if resume {
+        let ckpt = dir.path(CHECKPOINT);
+        Manifest::read(&ckpt)?.verify_all(&ckpt)?;
+        let saved = dir.path("config.toml");
+        if let Some(field) = differs(&saved)? {
+            return Err(TrainError::config(
+                saved.display().to_string(),
+                field,
+                "differs from the profile given to --resume; a resumed run keeps its profile (only run.iterations may change)",
+            ));
+        }
+    }
+    let record = RunRecord {
+        git_revision: git_revision(),
+        command: command.to_vec(),
+        resumed: resume,
+    };
+    dir.record_start(config_toml, &record)?;
+    Ok(dir)
+}
+
 /// [`atomic_write`] with the path in the error.
 pub fn write(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     atomic_write(path, bytes).at(path)

@@ -21,9 +21,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{IoContext, TrainError};
 use crate::log::Cell;
 use crate::ppo_run::{LoopOutcome, LoopSettings, STATE_FILE, StageHooks, StageStep, run_ppo};
-use crate::profile::{MAX_ENVS, MAX_ITERATIONS, SelectConfig};
+use crate::profile::{SelectConfig, check_run, check_select};
 use crate::progress::Progress;
-use crate::run_dir::{CHECKPOINT, RunDir, RunRecord, Start, git_revision, write};
+use crate::run_dir::{CHECKPOINT, RunDir, start_run, write};
 use crate::sim_env::{SimEnv, SimStepInfo};
 
 /// `[run]` of a Stage-2 profile.
@@ -119,50 +119,20 @@ impl Stage2Profile {
         }
         self.ppo.validate(origin)?;
         let r = &self.run;
-        if !(1..=MAX_ENVS).contains(&r.num_envs) {
-            return bad("run.num_envs", format!("must be 1..={MAX_ENVS}, got {}", r.num_envs));
-        }
-        if !(1..=MAX_ITERATIONS).contains(&r.iterations) {
-            return bad(
-                "run.iterations",
-                format!("must be 1..={MAX_ITERATIONS}, got {}", r.iterations),
-            );
-        }
-        if r.save_every == 0 {
-            return bad("run.save_every", "must be at least 1".into());
-        }
-        for (name, h) in [
-            ("run.adapter_hidden", &r.adapter_hidden),
-            ("run.critic_hidden", &r.critic_hidden),
-        ] {
-            if h.is_empty() || h.len() > 8 || h.iter().any(|&w| !(1..=4096).contains(&w)) {
-                return bad(name, format!("1 to 8 widths, each 1..=4096, got {h:?}"));
-            }
-        }
-        if !(r.init_std.is_finite() && r.init_std > 0.0 && r.init_std <= 5.0) {
-            return bad("run.init_std", format!("must be in (0, 5], got {}", r.init_std));
-        }
-        let rollout = r.num_envs * self.ppo.steps_per_env;
-        if rollout < self.ppo.minibatches {
-            return bad(
-                "ppo.minibatches",
-                format!("{} exceeds the rollout size {rollout}", self.ppo.minibatches),
-            );
-        }
-        let sel = &self.select;
-        if let Some(v) = sel
-            .speeds
-            .iter()
-            .find(|v| !(v.is_finite() && v.abs() <= 3.0 && **v != 0.0))
-        {
-            return bad(
-                "select.speeds",
-                format!("{v} is not a speed in [−3, 3] m/s other than 0"),
-            );
-        }
-        if !sel.speeds.is_empty() && !(1..=256).contains(&sel.trials) {
-            return bad("select.trials", format!("must be 1..=256, got {}", sel.trials));
-        }
+        let hidden = [
+            ("run.adapter_hidden", &r.adapter_hidden[..]),
+            ("run.critic_hidden", &r.critic_hidden[..]),
+        ];
+        check_run(
+            origin,
+            r.num_envs,
+            r.iterations,
+            r.save_every,
+            r.init_std,
+            &hidden,
+            &self.ppo,
+        )?;
+        check_select(origin, &self.select)?;
         Ok(())
     }
 
@@ -287,13 +257,13 @@ impl<P: SubstatePredictor> ResidualActorCritic<P> {
             .copy_from_slice(self.base.forward(obs, batch, &mut self.ws_base, par));
         self.predictor
             .predict(obs, &self.base_action, batch, &mut self.forecast);
-        let w = od + ad + fd;
-        for r in 0..batch {
-            let row = &mut self.input[r * w..(r + 1) * w];
-            row[..od].copy_from_slice(&obs[r * od..(r + 1) * od]);
-            row[od..od + ad].copy_from_slice(&self.base_action[r * ad..(r + 1) * ad]);
-            row[od + ad..].copy_from_slice(&self.forecast[r * fd..(r + 1) * fd]);
-        }
+        locowm_adapter::adapter_input(
+            &obs[..batch * od],
+            &self.base_action,
+            &self.forecast,
+            batch,
+            &mut self.input,
+        );
         let residual = self.adapter.forward(&self.input, batch, &mut self.ws_adapter, par);
         for ((m, b), r) in self.mean.iter_mut().zip(&self.base_action).zip(residual) {
             *m = b + r;
@@ -505,20 +475,10 @@ pub fn train_stage2(
             "needs a variant and a Stage-1 checkpoint",
         ));
     };
-    let start = if opts.resume { Start::Resume } else { Start::Fresh };
-    let dir = RunDir::open(&opts.out, start)?;
+    let dir = start_run(&opts.out, opts.resume, &profile.to_toml(), &opts.command, |saved| {
+        Ok(Stage2Profile::from_toml_file(saved)?.differs_from(profile))
+    })?;
     let ckpt = dir.path(CHECKPOINT);
-    if opts.resume {
-        Manifest::read(&ckpt)?.verify_all(&ckpt)?;
-        let saved = Stage2Profile::from_toml_file(&dir.path("config.toml"))?;
-        if let Some(field) = saved.differs_from(profile) {
-            return Err(TrainError::config(
-                dir.path("config.toml").display().to_string(),
-                field,
-                "differs from the profile given to --resume; a resumed run keeps its profile (only run.iterations may change)",
-            ));
-        }
-    }
     // the frozen parts: from the Stage-1 checkpoint, or from this run's own copies on resume
     let source = if opts.resume { ckpt.clone() } else { s2.stage1.clone() };
     let frozen = CheckpointDir::open(&source, Verify::Manifest)?;
@@ -530,12 +490,6 @@ pub fn train_stage2(
         let path = frozen.file(f)?;
         frozen_bytes.push((f, std::fs::read(&path).at(&path)?));
     }
-    let record = RunRecord {
-        git_revision: git_revision(),
-        command: opts.command.clone(),
-        resumed: opts.resume,
-    };
-    dir.record_start(&profile.to_toml(), &record)?;
     let robot = RobotModel::load(&locowm_sim::default_urdf())?;
     let mut ctx = Ctx {
         dir: &dir,
