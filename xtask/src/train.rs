@@ -28,14 +28,13 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Trains (or resumes) the Stage-1 run `out` from the profile `config`; returns the selected
-/// policy's directory (the run's `best/`, else its last checkpoint).
-pub(crate) fn train(
+/// The profile at `config` (with `--iterations` applied) and the options of a run in `out`.
+fn stage1_inputs(
     config: &std::path::Path,
     out: &std::path::Path,
     resume: bool,
     iterations: Option<u64>,
-) -> Result<PathBuf> {
+) -> Result<(Profile, Stage1Options)> {
     let mut profile = Profile::from_toml_file(config)?;
     if let Some(n) = iterations {
         profile.run.iterations = n;
@@ -46,6 +45,18 @@ pub(crate) fn train(
         command: std::env::args().collect(),
         stop_after: None,
     };
+    Ok((profile, opts))
+}
+
+/// Trains (or resumes) the Stage-1 run `out` from the profile `config`; returns the selected
+/// policy's directory (the run's `best/`, else its last checkpoint).
+pub(crate) fn train(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    resume: bool,
+    iterations: Option<u64>,
+) -> Result<PathBuf> {
+    let (profile, opts) = stage1_inputs(config, out, resume, iterations)?;
     let done = train_stage1(&profile, &opts, &mut Bars::default())?;
     eprintln!(
         "done: {} iterations, {} env steps; checkpoint {}",
@@ -174,16 +185,7 @@ pub(crate) fn train_e2e_run(
     resume: bool,
     iterations: Option<u64>,
 ) -> Result<PathBuf> {
-    let mut profile = Profile::from_toml_file(config)?;
-    if let Some(n) = iterations {
-        profile.run.iterations = n;
-    }
-    let opts = Stage1Options {
-        out: out.to_path_buf(),
-        resume,
-        command: std::env::args().collect(),
-        stop_after: None,
-    };
+    let (profile, opts) = stage1_inputs(config, out, resume, iterations)?;
     let done = locowm_train::e2e::train_e2e(&profile, &opts, &mut Bars::default())?;
     eprintln!(
         "done: {} iterations, {} env steps in {}",

@@ -196,7 +196,7 @@ impl Profile {
 
     /// Parses and checks a profile; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, TrainError> {
-        let p: Profile = toml::from_str(text).map_err(|e| TrainError::config(origin, "toml", e.to_string()))?;
+        let p: Profile = parse_toml(text, origin)?;
         p.validate(origin)?;
         Ok(p)
     }
@@ -295,6 +295,11 @@ impl Profile {
         let to_value = |p: &Profile| toml::Value::try_from(p).expect("a profile serialises");
         first_difference(&to_value(&a), &to_value(&b), String::new())
     }
+}
+
+/// A profile parsed from TOML, unknown keys refused by its type; the error names `origin`.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> Result<T, TrainError> {
+    toml::from_str(text).map_err(|e| TrainError::config(origin, "toml", e.to_string()))
 }
 
 /// The `[run]` checks every stage shares (robots, iterations, checkpoints, widths, initial σ,

@@ -98,7 +98,7 @@ impl Stage2Profile {
 
     /// Parses and checks a profile; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, TrainError> {
-        let p: Self = toml::from_str(text).map_err(|e| TrainError::config(origin, "toml", e.to_string()))?;
+        let p: Self = crate::profile::parse_toml(text, origin)?;
         p.validate(origin)?;
         Ok(p)
     }
