@@ -10,7 +10,36 @@
 use rapier3d::glamx::Mat3;
 use rapier3d::prelude::*;
 
-/// Heights on a regular grid, in metres.
+/// The authors' height-field-to-mesh conversion turns every step between neighbouring
+/// vertices steeper than this slope (rise over one grid spacing) into a vertical wall
+/// (reference §9.1). Features whose steps exceed it are built as [`Block`]s here.
+pub const SLOPE_THRESHOLD: f32 = 0.75;
+
+/// An axis-aligned box standing on the ground, its sides vertical: a terrain feature the
+/// authors' mesh conversion gives vertical walls (an evaluation bump above the slope
+/// threshold, the one-sided bridge). Its top spans the feature's first to last raised vertex.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Block {
+    /// World x range, m.
+    pub x: [f32; 2],
+    /// World y range, m.
+    pub y: [f32; 2],
+    /// Height of the top face, m.
+    pub top: f32,
+}
+
+impl Block {
+    /// Whether world `(x, y)` lies over the block's top face (edges included).
+    #[inline]
+    pub fn covers(&self, x: f32, y: f32) -> bool {
+        x >= self.x[0] && x <= self.x[1] && y >= self.y[0] && y <= self.y[1]
+    }
+}
+
+/// Side of a cell of the block lookup grid, m.
+const BLOCK_CELL: f32 = 1.0;
+
+/// Heights on a regular grid, in metres, plus the vertical-walled [`Block`]s standing on it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HeightMap {
     /// Vertices along x.
@@ -23,8 +52,14 @@ pub struct HeightMap {
     pub x0: f32,
     /// World y of vertex row 0.
     pub y0: f32,
-    /// `h[iy·nx + ix]`.
+    /// `h[iy·nx + ix]`: the height-field collider. Under a block it is 0 (the block is the
+    /// feature).
     pub h: Vec<f32>,
+    blocks: Vec<Block>,
+    /// Block lookup: cell `c` of a [`BLOCK_CELL`] grid over the map holds
+    /// `block_items[block_start[c]..block_start[c + 1]]`. Empty when there are no blocks.
+    block_start: Vec<u32>,
+    block_items: Vec<u32>,
 }
 
 impl HeightMap {
@@ -37,7 +72,71 @@ impl HeightMap {
             x0,
             y0,
             h: vec![0.0; nx * ny],
+            blocks: Vec::new(),
+            block_start: Vec::new(),
+            block_items: Vec::new(),
         }
+    }
+
+    /// The blocks standing on the field.
+    pub fn blocks(&self) -> &[Block] {
+        &self.blocks
+    }
+
+    fn block_cells(&self) -> (usize, usize) {
+        let (sx, sy) = self.size();
+        ((sx / BLOCK_CELL) as usize + 1, (sy / BLOCK_CELL) as usize + 1)
+    }
+
+    fn block_cell(&self, x: f32, y: f32) -> (usize, usize) {
+        let (cx, cy) = self.block_cells();
+        let fx = ((x - self.x0) / BLOCK_CELL).clamp(0.0, (cx - 1) as f32);
+        let fy = ((y - self.y0) / BLOCK_CELL).clamp(0.0, (cy - 1) as f32);
+        (fx as usize, fy as usize)
+    }
+
+    /// Replaces the blocks and rebuilds their lookup grid.
+    pub fn set_blocks(&mut self, blocks: Vec<Block>) {
+        self.blocks = blocks;
+        self.block_start.clear();
+        self.block_items.clear();
+        if self.blocks.is_empty() {
+            return;
+        }
+        let (cx, cy) = self.block_cells();
+        let mut cells: Vec<Vec<u32>> = vec![Vec::new(); cx * cy];
+        for (k, b) in self.blocks.iter().enumerate() {
+            let (i0, j0) = self.block_cell(b.x[0], b.y[0]);
+            let (i1, j1) = self.block_cell(b.x[1], b.y[1]);
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    cells[j * cx + i].push(k as u32);
+                }
+            }
+        }
+        self.block_start.push(0);
+        for c in cells {
+            self.block_items.extend(c);
+            self.block_start.push(self.block_items.len() as u32);
+        }
+    }
+
+    /// Height of the highest block over world `(x, y)`, if any.
+    #[inline]
+    pub fn block_height_at(&self, x: f32, y: f32) -> Option<f32> {
+        if self.blocks.is_empty() {
+            return None;
+        }
+        let (cx, _) = self.block_cells();
+        let (i, j) = self.block_cell(x, y);
+        let c = j * cx + i;
+        let items = &self.block_items[self.block_start[c] as usize..self.block_start[c + 1] as usize];
+        items
+            .iter()
+            .map(|&k| &self.blocks[k as usize])
+            .filter(|b| b.covers(x, y))
+            .map(|b| b.top)
+            .reduce(f32::max)
     }
 
     /// Height at vertex `(ix, iy)`.
@@ -46,10 +145,22 @@ impl HeightMap {
         self.h[iy * self.nx + ix]
     }
 
-    /// Terrain height under world `(x, y)`, interpolated on the collider's triangles.
-    /// Points outside the map read the nearest edge.
+    /// Terrain height under world `(x, y)`: the field interpolated on the collider's
+    /// triangles, or the top of a block standing there if that is higher. Points outside the
+    /// map read the nearest edge.
     #[inline]
     pub fn height_at(&self, x: f32, y: f32) -> f32 {
+        let field = self.field_height_at(x, y);
+        match self.block_height_at(x, y) {
+            Some(top) => top.max(field),
+            None => field,
+        }
+    }
+
+    /// The height field alone under world `(x, y)` (no blocks), interpolated on the
+    /// collider's triangles.
+    #[inline]
+    pub fn field_height_at(&self, x: f32, y: f32) -> f32 {
         let fx = ((x - self.x0) / self.res).clamp(0.0, (self.nx - 1) as f32);
         let fy = ((y - self.y0) / self.res).clamp(0.0, (self.ny - 1) as f32);
         let ix = (fx as usize).min(self.nx - 2);
@@ -220,16 +331,14 @@ pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size_x: f32, size_y
                 0.0
             }
         }
-        TileKind::Bumps => {
-            // blocks centred at ±0.5, ±1.5, … m from the tile centre, 0.2 m long
-            let phase = (dx.abs() - 0.5).rem_euclid(1.0);
-            let inside = !(0.1..=0.9).contains(&phase) && dx.abs() < half - 0.3;
-            if inside { 0.12 * s } else { 0.0 }
-        }
+        TileKind::Bumps => match bump_centre(dx, half) {
+            Some(_) => BUMP_HEIGHT * s,
+            None => 0.0,
+        },
         TileKind::SpeedBumps { max_height } => speed_bump_height(max_height * s, dx, dy, size_x, size_y, seed),
         TileKind::Bridge => {
             if dy >= 0.0 {
-                0.25 * s
+                BRIDGE_HEIGHT * s
             } else {
                 0.0
             }
@@ -244,6 +353,35 @@ pub fn tile_height(kind: TileKind, s: f32, dx: f32, dy: f32, size_x: f32, size_y
         _ => ex.min(ey).clamp(0.0, 1.0),
     };
     raw * fade
+}
+
+/// Height of an evaluation bump block at tier 100 %, m (reference §9.4).
+pub const BUMP_HEIGHT: f32 = 0.12;
+/// Length of an evaluation bump block along x, m: its top spans the first to the last raised
+/// vertex, `c − 0.1 … c + 0.1` at 0.1 m.
+pub const BUMP_LENGTH: f32 = 0.2;
+/// Rise of the one-sided bridge at tier 100 %, m (reference §9.4).
+pub const BRIDGE_HEIGHT: f32 = 0.25;
+/// Bumps keep clear of the tile's ends by this much, m.
+const BUMP_MARGIN: f32 = 0.3;
+/// Tolerance of the vertex tests, m: grid coordinates carry float rounding, and every block
+/// must raise the same vertices in every row and tier.
+const GRID_EPS: f32 = 1e-3;
+
+/// Centre (offset from the tile centre along x) of the evaluation bump block over `dx`, if
+/// any: blocks centred at ±0.5, ±1.5, … m, [`BUMP_LENGTH`] long, wholly inside a 0.3 m end
+/// margin. Decided by the distance to the nearest centre, with a tolerance, so that every
+/// block raises the same three vertices (at 0.1 m) whatever the rounding of `dx`.
+pub fn bump_centre(dx: f32, half: f32) -> Option<f32> {
+    let c = if dx < 0.0 { -1.0 } else { 1.0 } * (dx.abs().floor() + 0.5);
+    let on = (dx - c).abs() <= BUMP_LENGTH / 2.0 + GRID_EPS;
+    let clear = c.abs() + BUMP_LENGTH / 2.0 <= half - BUMP_MARGIN + GRID_EPS;
+    (on && clear).then_some(c)
+}
+
+/// Quantises a height to the 5 mm vertical step of the authors' height fields.
+fn quantise(h: f32) -> f32 {
+    (h / 0.005).round() * 0.005
 }
 
 fn speed_bump_height(h: f32, dx: f32, dy: f32, size_x: f32, size_y: f32, seed: u64) -> f32 {
@@ -427,21 +565,92 @@ impl TerrainGrid {
     }
 
     /// The tier of tile `(row, col)`: the column's fixed tier on evaluation grids, else the
-    /// row difficulty.
+    /// tile's difficulty.
     pub fn tier(&self, row: usize, col: usize) -> f32 {
         match &self.column_tier {
             Some(t) => t[col],
-            None => self.difficulty(row),
+            None => self.difficulty(row, col),
         }
     }
 
-    /// Difficulty of row `r`: `(r + 0.5) / rows`, or 1 for a single row.
-    pub fn difficulty(&self, row: usize) -> f32 {
+    /// Difficulty of tile `(row, col)`: `(row + u) / rows` with `u ~ U(0, 1)` drawn once per
+    /// tile from the grid's seed, as the authors draw it (reference §9.1); 1 for a single row.
+    pub fn difficulty(&self, row: usize, col: usize) -> f32 {
         if self.rows == 1 {
             1.0
         } else {
-            (row as f32 + 0.5) / self.rows as f32
+            let u = hash01(self.seed, 0x7E11, row as i64, col as i64);
+            (row as f32 + u) / self.rows as f32
         }
+    }
+
+    /// Whether a tile of `kind` at tier `s` is built as vertical-walled [`Block`]s: its step
+    /// (quantised to 5 mm, as the authors' integer heights are) is steeper than
+    /// [`SLOPE_THRESHOLD`] over one grid spacing. Lower steps stay one-spacing ramps of the
+    /// field, as the authors' conversion leaves them.
+    pub fn is_wall(&self, kind: TileKind, s: f32) -> bool {
+        let step = match kind {
+            TileKind::Bumps => BUMP_HEIGHT * s,
+            TileKind::Bridge => BRIDGE_HEIGHT * s,
+            _ => return false,
+        };
+        quantise(step) > SLOPE_THRESHOLD * self.res + GRID_EPS * 0.1
+    }
+
+    /// Whether the bump block centred `c` ahead of the tile centre lies inside the feature
+    /// band (every tile's band when there is none).
+    fn bump_in_band(&self, c: f32) -> bool {
+        match self.feature_band {
+            Some((a, b)) => c - BUMP_LENGTH / 2.0 >= a - GRID_EPS && c + BUMP_LENGTH / 2.0 < b - GRID_EPS,
+            None => true,
+        }
+    }
+
+    /// The vertical-walled blocks of every wall tile (see [`TerrainGrid::is_wall`]).
+    pub fn wall_blocks(&self) -> Vec<Block> {
+        let mut out = Vec::new();
+        let (half, half_y) = (self.tile / 2.0, self.tile_y / 2.0);
+        for row in 0..self.rows {
+            for (col, &kind) in self.columns.iter().enumerate() {
+                let s = self.tier(row, col);
+                if !self.is_wall(kind, s) {
+                    continue;
+                }
+                let (cx, cy) = self.tile_centre(row, col);
+                match kind {
+                    TileKind::Bumps => {
+                        let top = quantise(BUMP_HEIGHT * s);
+                        let y = [cy - half_y + EDGE_TAPER, cy + half_y - EDGE_TAPER];
+                        let n = (half - BUMP_MARGIN).ceil() as i32;
+                        for k in -n..n {
+                            let c = k as f32 + 0.5;
+                            if bump_centre(c, half) != Some(c) || !self.bump_in_band(c) {
+                                continue;
+                            }
+                            let x = [cx + c - BUMP_LENGTH / 2.0, cx + c + BUMP_LENGTH / 2.0];
+                            out.push(Block { x, y, top });
+                        }
+                    }
+                    TileKind::Bridge => {
+                        let top = quantise(BRIDGE_HEIGHT * s);
+                        let y = [cy, cy + half_y - EDGE_TAPER];
+                        // continuous along x from tile to tile, or the band's first to last
+                        // raised vertex
+                        let x = match self.feature_band {
+                            None => [cx - half, cx + half],
+                            Some((a, b)) => {
+                                let first = (a / self.res - GRID_EPS).ceil() * self.res;
+                                let last = ((b / self.res - GRID_EPS).ceil() - 1.0) * self.res;
+                                [cx + first, cx + last]
+                            }
+                        };
+                        out.push(Block { x, y, top });
+                    }
+                    _ => unreachable!("is_wall holds only for bumps and bridges"),
+                }
+            }
+        }
+        out
     }
 
     /// World `(x, y)` of the centre of tile `(row, col)`. The grid is centred on the origin.
@@ -470,12 +679,19 @@ impl TerrainGrid {
                 let (row, col) = (gx as usize, gy as usize);
                 let (cx, cy) = self.tile_centre(row, col);
                 let kind = self.columns[col];
-                if let Some((a, b)) = self.feature_band
-                    && !(a..b).contains(&(x - cx))
-                {
-                    continue;
+                if let Some((a, b)) = self.feature_band {
+                    let in_band = match kind {
+                        TileKind::Bumps => bump_centre(x - cx, self.tile / 2.0).is_some_and(|c| self.bump_in_band(c)),
+                        _ => (a..b).contains(&(x - cx)),
+                    };
+                    if !in_band {
+                        continue;
+                    }
                 }
                 let s = self.tier(row, col);
+                if self.is_wall(kind, s) {
+                    continue; // the field stays 0: the tile's blocks are the feature
+                }
                 // speed bumps are drawn per tile; the other random kinds share one pattern
                 let seed = match kind {
                     TileKind::SpeedBumps { .. } => {
@@ -484,10 +700,10 @@ impl TerrainGrid {
                     _ => self.seed,
                 };
                 let v = tile_height(kind, s, x - cx, y - cy, self.tile, self.tile_y, self.res, seed);
-                // quantise to the 5 mm vertical step of the authors' height fields
-                map.h[iy * nx + ix] = (v / 0.005).round() * 0.005;
+                map.h[iy * nx + ix] = quantise(v);
             }
         }
+        map.set_blocks(self.wall_blocks());
         map
     }
 }
@@ -635,6 +851,129 @@ mod tests {
         assert!(
             sm.height_at(cx + 1.0, cy + 1.0).abs() < 1e-6 && (sm.height_at(cx + 3.0, cy + 1.0) - 0.25).abs() < 0.006
         );
+    }
+
+    /// Plateaus (runs at the full height `top`, sampled every 1 cm along x) of the lane at
+    /// `(row, col)` through `y`.
+    fn plateaus(m: &HeightMap, g: &TerrainGrid, row: usize, col: usize, dy: f32, top: f32) -> Vec<(f32, f32)> {
+        let (cx, cy) = g.tile_centre(row, col);
+        let n = (g.tile / 0.01) as usize;
+        let mut out = Vec::new();
+        let mut start = None;
+        for i in 0..=n {
+            let x = cx - g.tile / 2.0 + 0.005 + 0.01 * i as f32;
+            let up = (m.height_at(x, cy + dy) - top).abs() < 1e-4;
+            match (up, start) {
+                (true, None) => start = Some(x),
+                (false, Some(x0)) => {
+                    out.push((x0 - cx, x - 0.01 - x0));
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn issue_22_every_bump_is_a_0_2_m_block_in_every_row_and_tier() {
+        for (g, per_tile) in [(TerrainGrid::eval_lanes(), 8usize), (TerrainGrid::success_track(), 2)] {
+            let m = g.build();
+            for col in 4..8 {
+                let s = g.tier(0, col);
+                let top = (BUMP_HEIGHT * s / 0.005).round() * 0.005;
+                let wall = g.is_wall(TileKind::Bumps, s);
+                assert_eq!(wall, s > 0.5, "tiers 75 and 100 % are above the slope threshold");
+                for row in 0..g.rows {
+                    for dy in [-1.5f32, 0.0, 0.7, 1.5] {
+                        let runs = plateaus(&m, &g, row, col, dy, top);
+                        assert_eq!(runs.len(), per_tile, "row {row} col {col} dy {dy}: {runs:?}");
+                        for &(x0, w) in &runs {
+                            // the top spans c − 0.1 … c + 0.1 (three raised vertices at 0.1 m)
+                            let c = x0 + w / 2.0;
+                            assert!((w - 0.2).abs() < 0.011, "row {row} col {col}: width {w} at {x0}");
+                            assert!(
+                                ((c - 0.5).rem_euclid(1.0)).min(1.0 - (c - 0.5).rem_euclid(1.0)) < 0.011,
+                                "centre {c}"
+                            );
+                        }
+                        if g.feature_band.is_some() {
+                            let at = |k: usize| runs[k].0 + runs[k].1 / 2.0;
+                            assert!((at(0) - 2.5).abs() < 0.011 && (at(1) - 3.5).abs() < 0.011, "{runs:?}");
+                        }
+                        // a wall rises within 1 cm; a ramp over one spacing (0.1 m)
+                        let (cx, cy) = g.tile_centre(row, col);
+                        let x0 = cx + runs[0].0;
+                        let foot = m.height_at(x0 - 0.02, cy + dy);
+                        if wall {
+                            assert_eq!(foot, 0.0, "vertical wall before the block at {x0}");
+                        } else {
+                            assert!(foot > 0.0 && foot < top, "one-spacing ramp before the block");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn issue_22_the_bridge_edge_is_a_wall_above_the_slope_threshold() {
+        for g in [TerrainGrid::eval_lanes(), TerrainGrid::success_track()] {
+            let m = g.build();
+            for col in 12..16 {
+                let s = g.tier(0, col);
+                let top = (BRIDGE_HEIGHT * s / 0.005).round() * 0.005;
+                let (cx, cy) = g.tile_centre(0, col);
+                let x = cx + 3.0;
+                assert!((m.height_at(x, cy + 0.02) - top).abs() < 1e-6, "tier {s}");
+                assert!((m.height_at(x, cy + 1.7) - top).abs() < 1e-6, "tier {s}");
+                let below = m.height_at(x, cy - 0.02);
+                if s > 0.25 {
+                    assert_eq!(below, 0.0, "tier {s}: vertical edge");
+                    assert!(m.blocks().iter().any(|b| b.covers(x, cy + 0.5)));
+                } else {
+                    assert!(below > 0.0 && below < top, "tier {s}: a one-spacing ramp ({below})");
+                }
+            }
+        }
+        // the field under a block is flat: the block alone is the feature
+        let g = TerrainGrid::eval_lanes();
+        let m = g.build();
+        let (cx, cy) = g.tile_centre(1, 15);
+        assert_eq!(m.field_height_at(cx, cy + 1.0), 0.0);
+        assert_eq!(m.height_at(cx, cy + 1.0), 0.25);
+        // continuous along x from row to row: no notch at the tile boundary
+        let edge = cx + g.tile / 2.0;
+        assert!((-5..=5).all(|k| m.height_at(edge + 0.01 * k as f32, cy + 1.0) == 0.25));
+        // training grids have no blocks
+        assert!(TerrainGrid::stage1().build().blocks().is_empty());
+    }
+
+    #[test]
+    fn issue_22_row_difficulty_is_drawn_per_tile() {
+        let g = TerrainGrid::stage1();
+        let mut all = Vec::new();
+        for row in 0..g.rows {
+            for col in 0..g.columns.len() {
+                let d = g.difficulty(row, col);
+                assert!(
+                    d >= row as f32 / 10.0 && d < (row + 1) as f32 / 10.0,
+                    "({row}, {col}): {d}"
+                );
+                assert_eq!(d, g.difficulty(row, col), "deterministic");
+                all.push(d);
+            }
+        }
+        // spread over each row's tenth, not its centre: the per-tile offsets look uniform
+        let u: Vec<f32> = all
+            .iter()
+            .enumerate()
+            .map(|(k, d)| d * 10.0 - (k / 20) as f32)
+            .collect();
+        let mean = u.iter().sum::<f32>() / u.len() as f32;
+        assert!((mean - 0.5).abs() < 0.1, "mean offset {mean}");
+        assert!(u.iter().filter(|&&v| v < 0.25).count() > 20 && u.iter().filter(|&&v| v > 0.75).count() > 20);
+        assert_eq!(TerrainGrid::rough().difficulty(0, 3), 1.0);
     }
 
     #[test]

@@ -224,14 +224,21 @@ impl RobotModel {
     }
 }
 
-/// The ground collider's shape (shared between worlds) and pose.
+/// The ground: the height-field collider's shape (shared between worlds) and pose, and the
+/// vertical-walled blocks standing on it (see [`crate::terrain::Block`]).
 #[derive(Clone)]
 pub struct Ground {
     /// Shape, usually a height field.
     pub shape: SharedShape,
     /// Pose in the world.
     pub pose: Pose,
+    /// Boxes standing on the field.
+    pub blocks: Vec<crate::terrain::Block>,
 }
+
+/// `user_data` of every ground collider (the field and its blocks), so contact queries can
+/// tell the ground from the payload and the robot.
+const GROUND_TAG: u128 = 0x6E0D;
 
 impl std::fmt::Debug for Ground {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -245,7 +252,11 @@ impl Ground {
     /// The collider for a height map.
     pub fn from_heightmap(map: &crate::terrain::HeightMap) -> Self {
         let (shape, pose) = map.collider_shape();
-        Self { shape, pose }
+        Self {
+            shape,
+            pose,
+            blocks: map.blocks().to_vec(),
+        }
     }
 }
 
@@ -274,7 +285,6 @@ pub struct World {
     /// Colliders of the base (index 0) and of each hip, thigh and calf (1..=12, [`JOINTS`]
     /// leg order), for contact checks.
     body_colliders: Vec<(usize, ColliderHandle)>,
-    ground: ColliderHandle,
     /// Actuation settings.
     pub act: Actuation,
     /// Per-joint stiffness (legs) used by the motors.
@@ -392,11 +402,21 @@ impl World {
                 }
             }
         }
-        let ground = ColliderBuilder::new(ground.shape.clone())
-            .position(ground.pose)
-            .friction(physics.ground_friction)
-            .build();
-        let ground = colliders.insert(ground);
+        // The authors' materials combine by multiplication (reference §1): with the ground's
+        // μ = 1 the wheel's drawn friction is the effective one, and restitution is 0.
+        let material = |b: ColliderBuilder| {
+            b.friction(physics.ground_friction)
+                .restitution(0.0)
+                .friction_combine_rule(CoefficientCombineRule::Multiply)
+                .restitution_combine_rule(CoefficientCombineRule::Multiply)
+                .user_data(GROUND_TAG)
+        };
+        colliders.insert(material(ColliderBuilder::new(ground.shape.clone()).position(ground.pose)).build());
+        for b in &ground.blocks {
+            let half = Vector::new((b.x[1] - b.x[0]) / 2.0, (b.y[1] - b.y[0]) / 2.0, b.top / 2.0);
+            let centre = Vector::new((b.x[0] + b.x[1]) / 2.0, (b.y[0] + b.y[1]) / 2.0, b.top / 2.0);
+            colliders.insert(material(ColliderBuilder::cuboid(half.x, half.y, half.z).translation(centre)).build());
+        }
 
         let mut params = IntegrationParameters {
             dt: physics.dt,
@@ -426,7 +446,6 @@ impl World {
             dof,
             wheel_colliders,
             body_colliders,
-            ground,
             kp: [act.leg_kp; 16],
             kd: std::array::from_fn(|k| if k < 12 { act.leg_kd } else { act.wheel_kd }),
             act,
@@ -457,7 +476,7 @@ impl World {
     /// The base mass changes by `base_mass_delta` with its inertia scaled by the same ratio;
     /// the base COM moves by `base_com_offset` (base frame); each link's inertia tensor has
     /// its diagonal (xx, yy, zz, link frame) scaled by `inertia_scale[link]`; the wheels get
-    /// `wheel_friction` and `wheel_restitution` (rapier averages them with the ground's).
+    /// `wheel_friction` and `wheel_restitution` (multiplied with the ground's, see [`World::new`]).
     ///
     /// # Panics
     /// If `inertia_scale` is neither empty nor [`World::link_count`] long.
@@ -598,6 +617,7 @@ impl World {
                 .mass(cfg.mass)
                 .friction(cfg.friction)
                 .friction_combine_rule(CoefficientCombineRule::Multiply)
+                .restitution_combine_rule(CoefficientCombineRule::Multiply)
                 .build();
             self.colliders.insert_with_parent(col, body, &mut self.bodies);
             self.payload = Some((body, cfg.clone()));
@@ -681,11 +701,30 @@ impl World {
         out.fill(0.0);
         for &(slot, c) in &self.body_colliders {
             // only the ground counts: the payload resting on the platform is not a fall
-            if let Some(pair) = self.narrow_phase.contact_pair(c, self.ground) {
+            for pair in self.ground_pairs(c) {
                 let f = pair.total_impulse_magnitude() / self.params.dt;
                 out[slot] = out[slot].max(f);
             }
         }
+    }
+
+    /// The contact pairs between collider `c` and any ground collider.
+    fn ground_pairs(&self, c: ColliderHandle) -> impl Iterator<Item = &ContactPair> {
+        self.narrow_phase.contact_pairs_with(c).filter(move |p| {
+            let other = if p.collider1 == c { p.collider2 } else { p.collider1 };
+            self.colliders.get(other).is_some_and(|o| o.user_data == GROUND_TAG)
+        })
+    }
+
+    /// The wheels' ground contacts as rapier combined them: `(friction, restitution)` of the
+    /// first manifold of each wheel touching the ground.
+    pub fn wheel_contact_materials(&self) -> [Option<(f32, f32)>; 4] {
+        std::array::from_fn(|k| {
+            self.ground_pairs(self.wheel_colliders[k])
+                .flat_map(|p| p.manifolds().iter())
+                .find(|m| !m.points.is_empty())
+                .map(|m| (m.data.friction, m.data.restitution))
+        })
     }
 
     /// Whether any body state is non-finite.
@@ -742,7 +781,7 @@ impl World {
     pub fn wheel_contact_forces(&self) -> [Vector; 4] {
         let mut out = [Vector::ZERO; 4];
         for (k, &wheel) in self.wheel_colliders.iter().enumerate() {
-            if let Some(pair) = self.narrow_phase.contact_pair(wheel, self.ground) {
+            for pair in self.ground_pairs(wheel) {
                 let sign = if pair.collider1 == wheel { -1.0 } else { 1.0 };
                 out[k] += pair.total_impulse() * (sign / self.params.dt);
             }

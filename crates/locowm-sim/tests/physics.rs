@@ -201,3 +201,56 @@ fn recovers_from_a_lateral_push() {
     let (v, _) = w.base_velocity();
     assert!(v.length() < 0.1, "still moving at {v:?}");
 }
+
+/// The authors' materials multiply (reference §1): the wheel's drawn friction times the
+/// ground's is the effective friction (rapier would average them by default), and the
+/// ground's restitution 0 zeroes the wheel's.
+#[test]
+fn issue_22_wheel_and_ground_materials_multiply() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let ground = Ground::from_heightmap(&TerrainGrid::flat().build());
+    for (ground_mu, wheel_mu, expect) in [(1.0f32, 0.4f32, 0.4f32), (1.0, 2.0, 2.0), (0.5, 1.6, 0.8)] {
+        let physics = PhysicsConfig {
+            ground_friction: ground_mu,
+            ..Default::default()
+        };
+        let mut w = World::new(&model, &ground, &physics, Actuation::default(), 0.45);
+        w.set_physical(&PhysicalVariation {
+            wheel_friction: wheel_mu,
+            wheel_restitution: 0.3,
+            ..Default::default()
+        });
+        settle(&mut w, 0.5);
+        for (k, m) in w.wheel_contact_materials().iter().enumerate() {
+            let (mu, e) = m.unwrap_or_else(|| panic!("wheel {k} touches the ground"));
+            assert!(
+                (mu - expect).abs() < 1e-6,
+                "wheel {k}: μ {mu}, expected {ground_mu} × {wheel_mu}"
+            );
+            assert_eq!(e, 0.0, "wheel {k}: restitution");
+        }
+    }
+}
+
+/// A vertical-walled block is solid ground: a robot set down on the 0.25 m bridge of the
+/// success track stands on its top, and the block carries the whole weight.
+#[test]
+fn issue_22_the_robot_stands_on_a_bridge_block() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let g = TerrainGrid::success_track();
+    let map = g.build();
+    let ground = Ground::from_heightmap(&map);
+    assert!(!ground.blocks.is_empty());
+    let (cx, cy) = g.tile_centre(0, 15);
+    let (x, y) = (cx + 3.2, cy + 0.9);
+    assert_eq!(map.height_at(x, y), 0.25);
+    let mut w = World::new(&model, &ground, &PhysicsConfig::default(), Actuation::default(), 0.0);
+    let pose = Pose::from_translation(Vector::new(x, y, 0.25 + 0.45));
+    w.reset_state(pose, Vector::ZERO, Vector::ZERO, &Actuation::default().q0, &[0.0; 16]);
+    settle(&mut w, 2.0);
+    let z = w.base_pose().translation.z - 0.25;
+    assert!((0.37..0.40).contains(&z), "stance height over the block top {z}");
+    let fz = mean_wheel_load(&mut w);
+    let mg = w.mass() * 9.81;
+    assert!((fz - mg).abs() < 0.02 * mg, "the block carries {fz} of m·g {mg}");
+}
