@@ -34,8 +34,13 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         "sim" => {
             let as_json = flags.switch("--json");
             let steps: usize = flags.parsed("--steps")?.unwrap_or(300);
+            let mujoco = flags.value("--mujoco")?;
+            let rounds: usize = flags.parsed("--rounds")?.unwrap_or(3);
             flags.finish()?;
-            bench_sim(as_json, steps)
+            if steps < 5 || rounds == 0 {
+                bail!("--steps must be at least 5 and --rounds at least 1");
+            }
+            bench_sim(as_json, steps, mujoco, rounds)
         }
         other => bail!("unknown bench {other:?}: expected sim, nn or ppo"),
     }
@@ -342,11 +347,95 @@ pub(crate) fn pendulum_return(seed: u64, steps: u64) -> Result<(f32, u64)> {
     }))
 }
 
-fn bench_sim(as_json: bool, steps: usize) -> Result<()> {
-    use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, TerrainChoice, default_urdf};
+/// Median control steps/s of `envs` robots on `choice` ground stepping random actions, on a
+/// pool of `threads`.
+fn sim_rate(
+    model: &locowm_sim::RobotModel,
+    choice: locowm_sim::TerrainChoice,
+    envs: usize,
+    threads: usize,
+    steps: usize,
+    pgs: usize,
+) -> Result<f64> {
+    use locowm_sim::{EnvConfig, Go2wVecEnv};
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    Ok(pool.install(|| {
+        let cfg = EnvConfig {
+            terrain: choice,
+            pgs_iterations: pgs,
+            ..Default::default()
+        };
+        let mut env = Go2wVecEnv::new(cfg, model.clone(), envs);
+        env.reset(0);
+        let mut rng = Rng::seed_from_u64(1);
+        let actions: Vec<Vec<f32>> = (0..16)
+            .map(|_| (0..envs * 16).map(|_| rng.random_range(-0.5f32..0.5)).collect())
+            .collect();
+        for a in actions.iter().take(8) {
+            env.step(a);
+        }
+        let reps: Vec<f64> = (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                for i in 0..steps / 5 {
+                    env.step(&actions[i % actions.len()]);
+                }
+                (steps / 5 * envs) as f64 / t.elapsed().as_secs_f64()
+            })
+            .collect();
+        median(reps)
+    }))
+}
+
+fn bench_sim(as_json: bool, steps: usize, mujoco: Option<String>, rounds: usize) -> Result<()> {
+    use locowm_sim::{EnvConfig, RobotModel, TerrainChoice, default_urdf};
     let model = RobotModel::load(&default_urdf())?;
     let all = rayon::current_num_threads();
     let mut cases = Vec::new();
+    if let Some(python) = mujoco {
+        let decimation = EnvConfig::default().decimation;
+        for (terrain, choice) in [("flat", TerrainChoice::Flat), ("rough", TerrainChoice::Rough)] {
+            let scene = MujocoScene::write(terrain, decimation)?;
+            let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+            for round in 0..rounds {
+                // paired: the two sides run back to back, the first alternating by round
+                let mut pair = [0.0f64; 2];
+                for side in [round % 2, 1 - round % 2] {
+                    pair[side] = if side == 0 {
+                        sim_rate(&model, choice, 64, all, steps, 2)? * decimation as f64
+                    } else {
+                        scene.measure(&python, 64, all, steps)?
+                    };
+                }
+                if !as_json {
+                    eprintln!(
+                        "round {round} {terrain:>5}: locowm-sim {:>7.0}, MuJoCo {:>7.0} physics steps/s, ratio {:.3}",
+                        pair[0],
+                        pair[1],
+                        pair[0] / pair[1]
+                    );
+                }
+                ours.push(pair[0]);
+                theirs.push(pair[1]);
+                ratios.push(pair[0] / pair[1]);
+            }
+            let (o, t, r) = (median(ours.clone()), median(theirs.clone()), median(ratios.clone()));
+            if !as_json {
+                eprintln!(
+                    "{:>11} 64 robots, {all} threads / {all} processes: ours {o:.0}, MuJoCo {t:.0} physics steps/s, ratio {r:.3} (median of {rounds})",
+                    terrain
+                );
+            }
+            cases.push(
+                json!({"name": format!("64env_{terrain}_vs_mujoco"), "envs": 64, "threads": all,
+                "terrain": terrain, "physics_steps_per_control_step": decimation,
+                "ours_physics_steps_per_s": o, "mujoco_physics_steps_per_s": t, "ratio": r,
+                "rounds": {"ours": ours, "mujoco": theirs, "ratio": ratios}}),
+            );
+        }
+        println!("{}", json!({"bench": "sim", "peer": "mujoco", "cases": cases}));
+        return Ok(());
+    }
     // The four required cases, then the 64-env rough case with rapier's default of one PGS
     // iteration as the baseline the solver setting is compared against.
     let mut plan = Vec::new();
@@ -357,47 +446,122 @@ fn bench_sim(as_json: bool, steps: usize) -> Result<()> {
     }
     plan.push((64, all, "rough", TerrainChoice::Rough, 1));
     for (envs, threads, terrain, choice, pgs) in plan {
-        {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
-            let rate = pool.install(|| {
-                let cfg = EnvConfig {
-                    terrain: choice,
-                    pgs_iterations: pgs,
-                    ..Default::default()
-                };
-                let mut env = Go2wVecEnv::new(cfg, model.clone(), envs);
-                env.reset(0);
-                let mut rng = Rng::seed_from_u64(1);
-                let actions: Vec<Vec<f32>> = (0..16)
-                    .map(|_| (0..envs * 16).map(|_| rng.random_range(-0.5f32..0.5)).collect())
-                    .collect();
-                let n = if envs == 1 { steps * 8 } else { steps };
-                for a in actions.iter().take(8) {
-                    env.step(a);
-                }
-                let reps: Vec<f64> = (0..5)
-                    .map(|_| {
-                        let t = Instant::now();
-                        for i in 0..n / 5 {
-                            env.step(&actions[i % actions.len()]);
-                        }
-                        (n / 5 * envs) as f64 / t.elapsed().as_secs_f64()
-                    })
-                    .collect();
-                median(reps)
-            });
-            let name = format!("{envs}env_{terrain}{}", if pgs == 2 { "" } else { "_pgs1" });
-            if !as_json {
-                eprintln!("{name:>28}, {threads} threads: {rate:>8.0} control steps/s");
-            }
-            cases.push(
-                json!({"name": name, "envs": envs, "threads": threads, "terrain": terrain,
-                              "pgs_iterations": pgs, "control_steps_per_s": rate}),
-            );
+        let n = if envs == 1 { steps * 8 } else { steps };
+        let rate = sim_rate(&model, choice, envs, threads, n, pgs)?;
+        let name = format!("{envs}env_{terrain}{}", if pgs == 2 { "" } else { "_pgs1" });
+        if !as_json {
+            eprintln!("{name:>28}, {threads} threads: {rate:>8.0} control steps/s");
         }
+        cases.push(
+            json!({"name": name, "envs": envs, "threads": threads, "terrain": terrain,
+                          "pgs_iterations": pgs, "control_steps_per_s": rate}),
+        );
     }
     println!("{}", json!({"bench": "sim", "cases": cases}));
     Ok(())
+}
+
+/// The MuJoCo peer's scene: the same URDF, gains, steps, action path and ground as
+/// locowm-sim's, written for `bench/python/mujoco_sim.py`.
+struct MujocoScene {
+    path: std::path::PathBuf,
+}
+
+impl MujocoScene {
+    fn write(terrain: &str, decimation: usize) -> Result<Self> {
+        use locowm_sim::terrain::TerrainGrid;
+        use locowm_sim::{Actuation, PhysicsConfig, default_urdf, workspace_root};
+        let dir = workspace_root().0.join("target").join("bench-sim");
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let grid = if terrain == "rough" {
+            TerrainGrid::rough()
+        } else {
+            TerrainGrid::flat()
+        };
+        let map = grid.build();
+        let act = Actuation::default();
+        let physics = PhysicsConfig::default();
+        let control_dt = physics.dt * decimation as f32;
+        // spawn as the vector env does: the column tile centres of row 0, 0.45 m above the
+        // highest ground within ±1 m
+        let spawn: Vec<[f32; 3]> = (0..grid.columns.len())
+            .map(|col| {
+                let (x, y) = grid.tile_centre(0, col);
+                let z = (0..=20)
+                    .flat_map(|i| (0..=20).map(move |j| (i, j)))
+                    .map(|(i, j)| map.height_at(x - 1.0 + 0.1 * i as f32, y - 1.0 + 0.1 * j as f32))
+                    .fold(f32::MIN, f32::max);
+                [x, y, z + 0.45]
+            })
+            .collect();
+        let mut scene = json!({
+            "urdf": default_urdf(), "dt": physics.dt, "substeps": decimation,
+            "kp": act.leg_kp, "kd": act.leg_kd, "wheel_kd": act.wheel_kd,
+            "effort_limit": act.effort_limit, "q0": act.q0,
+            "leg_scale": locowm_sim::spec::LEG_ACTION_SCALE, "wheel_scale": locowm_sim::spec::WHEEL_ACTION_SCALE,
+            "alpha_leg": locowm_sim::lowpass_alpha(locowm_sim::spec::LEG_FILTER_HZ, control_dt),
+            "alpha_wheel": locowm_sim::lowpass_alpha(locowm_sim::spec::WHEEL_FILTER_HZ, control_dt),
+            "friction": physics.ground_friction, "spawn": spawn,
+        });
+        if terrain == "rough" {
+            let heights = dir.join("rough-heights.f32");
+            let bytes: Vec<u8> = map.h.iter().flat_map(|v| v.to_le_bytes()).collect();
+            locowm_nn::atomic_write(&heights, &bytes)?;
+            scene["heights"] = json!(heights);
+            scene["nx"] = json!(map.nx);
+            scene["ny"] = json!(map.ny);
+            scene["res"] = json!(map.res);
+            scene["x0"] = json!(map.x0);
+            scene["y0"] = json!(map.y0);
+        }
+        let path = dir.join(format!("mujoco-{terrain}.json"));
+        locowm_nn::atomic_write(&path, serde_json::to_string_pretty(&scene)?.as_bytes())?;
+        Ok(Self { path })
+    }
+
+    /// Physics steps/s of `robots` robots split over `processes` MuJoCo processes running at
+    /// once (the sum of their rates).
+    fn measure(&self, python: &str, robots: usize, processes: usize, steps: usize) -> Result<f64> {
+        use std::process::{Command, Stdio};
+        let script = locowm_sim::workspace_root().0.join("bench/python/mujoco_sim.py");
+        let children: Vec<_> = (0..processes)
+            .map(|p| {
+                let share = robots / processes + usize::from(p < robots % processes);
+                Command::new(python)
+                    .arg(&script)
+                    .arg(&self.path)
+                    .arg(share.to_string())
+                    .arg((steps / 5).to_string())
+                    .arg("5")
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::inherit())
+                    .spawn()
+                    .with_context(|| format!("--mujoco {python}: starting {}", script.display()))
+            })
+            .collect::<Result<_>>()?;
+        let mut total = 0.0;
+        for c in children {
+            let out = c.wait_with_output()?;
+            if !out.status.success() {
+                bail!(
+                    "--mujoco {python}: the peer failed ({}); its error is above",
+                    out.status
+                );
+            }
+            let text = String::from_utf8_lossy(&out.stdout);
+            let v: Value = serde_json::from_str(text.trim()).with_context(|| {
+                format!(
+                    "--mujoco {python}: the peer printed {:?}, not its JSON line",
+                    text.trim()
+                )
+            })?;
+            total += v["physics_steps_per_s"]
+                .as_f64()
+                .filter(|r| r.is_finite() && *r > 0.0)
+                .with_context(|| format!("--mujoco {python}: no positive physics_steps_per_s in {v}"))?;
+        }
+        Ok(total)
+    }
 }
 
 #[cfg(test)]

@@ -20,9 +20,8 @@ type EnvRng = rand_pcg::Pcg64Mcg;
 pub use locowm_spec::{
     ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, HISTORY, POLICY_OBS, SCAN_POINTS, SUBSTATE as WM_TARGET,
 };
+use locowm_spec::{LEG_ACTION_SCALE, LEG_FILTER_HZ, WHEEL_ACTION_SCALE, WHEEL_FILTER_HZ};
 
-const LEG_ALPHA_HZ: f32 = 5.0;
-const WHEEL_ALPHA_HZ: f32 = 15.0;
 const IDEAL_GRAVITY_HZ: f32 = 1.0;
 const G: f32 = 9.81;
 
@@ -377,8 +376,8 @@ impl Go2wVecEnv {
             .collect();
         let n = num_envs;
         Self {
-            alpha_leg: lowpass_alpha(LEG_ALPHA_HZ, dt),
-            alpha_wheel: lowpass_alpha(WHEEL_ALPHA_HZ, dt),
+            alpha_leg: lowpass_alpha(LEG_FILTER_HZ, dt),
+            alpha_wheel: lowpass_alpha(WHEEL_FILTER_HZ, dt),
             alpha_ideal: lowpass_alpha(IDEAL_GRAVITY_HZ, dt),
             obs: vec![0.0; n * POLICY_OBS],
             critic: vec![0.0; n * critic_dim],
@@ -800,10 +799,10 @@ impl Env {
         let q0 = Actuation::default().q0;
         let mut targets = [0.0f32; 16];
         for k in 0..12 {
-            targets[k] = q0[k] + 0.25 * self.filtered[k];
+            targets[k] = q0[k] + LEG_ACTION_SCALE * self.filtered[k];
         }
         for k in 12..16 {
-            targets[k] = 10.0 * self.filtered[k];
+            targets[k] = WHEEL_ACTION_SCALE * self.filtered[k];
         }
         // 2. Physics substeps through the delay line.
         let (force_b, torque_b) = self.wrench;

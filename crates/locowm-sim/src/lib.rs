@@ -29,6 +29,8 @@ pub use world::{
     RobotModel, WheelShape, World,
 };
 
+/// The shared widths, scales and orders (locowm-spec).
+pub use locowm_spec as spec;
 pub use locowm_spec::JOINTS;
 
 /// Errors of the simulator's loaders.

@@ -34,6 +34,15 @@ pub const ADAPTER_IN: usize = POLICY_OBS + ACTIONS + FORECAST;
 /// Input width of a Recon adapter: o_t ‖ a_b ‖ the reconstructed current substate (287).
 pub const RECON_ADAPTER_IN: usize = POLICY_OBS + ACTIONS + SUBSTATE;
 
+/// Raw leg action → position-target offset from q0, rad (reference §0).
+pub const LEG_ACTION_SCALE: f32 = 0.25;
+/// Raw wheel action → wheel velocity target, rad/s (reference §0).
+pub const WHEEL_ACTION_SCALE: f32 = 10.0;
+/// Cut-off of the first-order low-pass filter on raw leg actions, Hz (reference §0).
+pub const LEG_FILTER_HZ: f32 = 5.0;
+/// Cut-off of the first-order low-pass filter on raw wheel actions, Hz (reference §0).
+pub const WHEEL_FILTER_HZ: f32 = 15.0;
+
 /// The 16 actuated joints in the order used by actions, joint observations and torques:
 /// the 12 leg joints leg-major (FR, FL, RR, RL; hip, thigh, calf), then the 4 wheels in the
 /// same leg order. See docs/decisions.md, "Joint order".
