@@ -1,7 +1,9 @@
-//! `cargo xtask eval --suite terrain|success|flat --controller <dir> [--controller
-//! <label>=<dir> …] [--trials N] [--seed S] [--no-verify] --out <dir>`: one suite of
-//! locowm-eval on one or more controllers (`locowm_eval::suite::run_suite`), writing
-//! metrics.json, metrics.csv, table.md and table.tex.
+//! `cargo xtask eval --suite terrain|success|flat|accel|push --controller <dir> [--controller
+//! <label>=<dir> …] [--trials N] [--seed S] [--hold-s S] [--period-s S] [--push-trials N]
+//! [--push-directions N] [--push-duration-s S] [--push-forces F,F,…] [--no-verify] --out <dir>`:
+//! one suite of locowm-eval on one or more controllers (`locowm_eval::suite::run_suite`),
+//! writing metrics.json, metrics.csv, table.md and table.tex (and, for accel and push, the
+//! figures as PNG and SVG).
 
 use std::path::{Path, PathBuf};
 
@@ -26,7 +28,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
     let suite: Suite = flags
         .value("--suite")?
-        .context("--suite terrain|success|flat is required")?
+        .context("--suite terrain|success|flat|accel|push is required")?
         .parse()
         .map_err(|e| anyhow::anyhow!("--suite {e}"))?;
     let mut controllers = Vec::new();
@@ -42,6 +44,36 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         bail!("--trials must be 1..={MAX_TRIALS}, got {trials}");
     }
     let seed: u64 = flags.parsed("--seed")?.unwrap_or(defaults.seed);
+    let mut accel = defaults.accel.clone();
+    if let Some(v) = flags.parsed("--hold-s")? {
+        accel.hold_s = v;
+    }
+    if let Some(v) = flags.parsed("--period-s")? {
+        accel.period_s = v;
+    }
+    let mut push = defaults.push.clone();
+    if let Some(v) = flags.parsed("--push-trials")? {
+        push.trials = v;
+    }
+    if let Some(v) = flags.parsed("--push-directions")? {
+        push.directions = v;
+    }
+    if let Some(v) = flags.parsed("--push-duration-s")? {
+        push.duration_s = v;
+    }
+    if let Some(list) = flags.value("--push-forces")? {
+        push.forces_n = list
+            .split(',')
+            .map(|f| {
+                f.trim()
+                    .parse::<f32>()
+                    .with_context(|| format!("--push-forces: {f:?} is not a number"))
+            })
+            .collect::<Result<_>>()?;
+    }
+    accel.validate().context("the accel options (--hold-s, --period-s)")?;
+    push.validate()
+        .context("the push options (--push-trials, --push-directions, --push-duration-s, --push-forces)")?;
     let verify = if flags.switch("--no-verify") {
         Verify::Skip
     } else {
@@ -52,6 +84,8 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let opts = EvalOptions {
         trials,
         seed,
+        accel,
+        push,
         ..defaults
     };
     let mut loaded = load_all(&controllers, verify)?;

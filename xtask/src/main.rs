@@ -65,13 +65,16 @@ commands:
   learning-curve --run <dir>
                       redraws a run's learning_curve.png|svg from its log.csv (and
                       validation.csv), in Rust with a bundled font
-  eval --suite terrain|success|flat --controller <dir> [--controller <label>=<dir> ...]
-       [--trials N] [--seed S] [--no-verify] --out <dir>
+  eval --suite terrain|success|flat|accel|push --controller <dir> [--controller <label>=<dir> ...]
+       [--trials N] [--seed S] [--hold-s S] [--period-s S] [--push-trials N]
+       [--push-directions N] [--push-duration-s S] [--push-forces F,F,...] [--no-verify] --out <dir>
                       terrain leveling (16 evaluation lanes), payload success (success
-                      track) or the flat-ground ramp drive, for each controller; writes metrics.json, metrics.csv, table.md
-                      and a LaTeX booktabs table.tex laid out like the paper's Table 1
+                      track), the flat-ground ramp drive, acceleration compensation (speed
+                      steps and a triangle wave) or push recovery (directions x forces), for
+                      each controller; writes metrics.json, metrics.csv, table.md, a LaTeX
+                      booktabs table.tex, and for accel/push the figures (PNG and SVG)
   reproduce-tables [--trials N] [--out results] [--train [--config FILE]]
-                      every eval suite (terrain, success, flat) on every committed checkpoint
+                      every eval suite (terrain, success, flat, accel, push) on every committed checkpoint
                       in assets/checkpoints/ (one column per method); --train first trains (or
                       resumes) Stage 1 (quick profile) in runs/reproduce-stage1, End-to-End in
                       runs/reproduce-e2e, and React, Recon and LocoWM on that Stage-1 policy in

@@ -104,8 +104,9 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         println!("{md}");
     }
     eprintln!(
-        "tables: {0}/terrain/table.md|tex, {0}/success/table.md|tex, {0}/flat/table.md|tex",
-        out.display()
+        "tables: {0}/<suite>/table.md|tex for {1}; figures: {0}/accel/accel-*.png|svg, {0}/push/push-*.png|svg",
+        out.display(),
+        Suite::ALL.map(|s| s.name()).join(", ")
     );
     Ok(())
 }

@@ -4,6 +4,9 @@
 //!   signals against hand-computed values.
 //! - [`protocol`]: terrain leveling on the 16 evaluation lanes and payload success on the
 //!   success track, for any [`locowm_adapter::Controller`].
+//! - [`accel`]: acceleration compensation (step and triangle speed profiles, tilt against the
+//!   ideal tilt), and [`push`]: push recovery over a direction × force grid.
+//! - [`figures`]: the suites' figures in plotters (PNG and SVG) with a bundled font.
 //! - [`report`]: aggregation and the tables (Markdown, LaTeX booktabs like the paper's
 //!   Table 1, CSV; JSON through serde).
 //! - [`suite`]: one suite on several controllers, written out (JSON, CSV, Markdown, LaTeX).
@@ -14,7 +17,10 @@
 #![warn(missing_docs)]
 
 pub use locowm_adapter::checkpoint;
+pub mod accel;
+pub mod figures;
 pub mod metrics;
 pub mod protocol;
+pub mod push;
 pub mod report;
 pub mod suite;

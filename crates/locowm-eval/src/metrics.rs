@@ -110,10 +110,10 @@ impl Running {
 
 /// Gravity in the ideal-tilt formulas (reference §6).
 pub const G: f32 = 9.81;
-/// Dead band on the filtered horizontal acceleration, m/s² (reference §6).
-pub const IDEAL_DEAD_BAND: f32 = 0.1;
-/// Gain on the filtered horizontal acceleration (reference §6).
-pub const IDEAL_GAIN: f32 = 1.5;
+/// Dead band on the filtered horizontal acceleration, m/s² (the simulator's, reference §6).
+pub const IDEAL_DEAD_BAND: f32 = locowm_sim::IDEAL_GRAVITY_DEAD_BAND;
+/// Gain on the filtered horizontal acceleration (the simulator's, reference §6).
+pub const IDEAL_GAIN: f32 = locowm_sim::IDEAL_GRAVITY_GAIN;
 
 /// The ideal pitch θ* (rad) for a filtered forward acceleration `a_x` (world frame, m/s²):
 /// the platform normal along −g_ideal = (1.5·a_x, 9.81) normalised, i.e. θ* = atan(1.5·a_x / g),

@@ -34,6 +34,12 @@ pub struct EvalOptions {
     pub speed: f32,
     /// Linear ramp to `speed`, s.
     pub ramp_s: f32,
+    /// The acceleration suite's profiles and timing.
+    #[serde(default)]
+    pub accel: crate::accel::AccelSettings,
+    /// The push suite's grid and timing (its own trials per cell).
+    #[serde(default)]
+    pub push: crate::push::PushSettings,
 }
 
 impl Default for EvalOptions {
@@ -43,6 +49,8 @@ impl Default for EvalOptions {
             seed: 1,
             speed: 1.0,
             ramp_s: 2.5,
+            accel: crate::accel::AccelSettings::default(),
+            push: crate::push::PushSettings::default(),
         }
     }
 }
@@ -58,7 +66,7 @@ pub const SUCCESS_DISTANCE_M: f32 = 5.0;
 /// Success trial time limit, s.
 pub const SUCCESS_TIMEOUT_S: f32 = 15.0;
 /// Payload checks of terrain leveling start at this control step (reference §2.3).
-const TIP_CHECK_FROM_STEP: usize = 10;
+pub(crate) const TIP_CHECK_FROM_STEP: usize = 10;
 /// A success-track environment gives up after this many drops during the ramp.
 pub const MAX_RAMP_RETRIES: u32 = 20;
 
@@ -122,7 +130,7 @@ pub struct SuccessTrial {
     pub fell: bool,
 }
 
-fn eval_env(terrain: TerrainChoice, episode_s: f32, model: RobotModel, n: usize) -> Go2wVecEnv {
+pub(crate) fn eval_env(terrain: TerrainChoice, episode_s: f32, model: RobotModel, n: usize) -> Go2wVecEnv {
     let cfg = EnvConfig {
         // Transport: no contact terminations (reference §8.4); the payload is on.
         task: Task::Transport,
@@ -177,7 +185,7 @@ pub enum EvalError {
 
 /// A controller that emits NaN or ±∞ is broken, not lucky: the simulator would read such an
 /// action as zero and the trial could pass, so the protocol stops instead (issue 19, item 4).
-fn check_actions(actions: &[f32], step: usize) -> Result<(), EvalError> {
+pub(crate) fn check_actions(actions: &[f32], step: usize) -> Result<(), EvalError> {
     match actions.iter().position(|a| !a.is_finite()) {
         None => Ok(()),
         Some(i) => Err(EvalError::NonFiniteAction {
@@ -188,7 +196,7 @@ fn check_actions(actions: &[f32], step: usize) -> Result<(), EvalError> {
     }
 }
 
-fn check(c: &dyn Controller, opts: &EvalOptions) -> Result<(), EvalError> {
+pub(crate) fn check(c: &dyn Controller, opts: &EvalOptions) -> Result<(), EvalError> {
     if c.obs_dim() != POLICY_OBS || c.action_dim() != ACTIONS {
         return Err(EvalError::ControllerWidth {
             obs: c.obs_dim(),
@@ -343,7 +351,7 @@ fn nan() -> f32 {
     f32::NAN
 }
 
-fn payload_xy_in_base(k: &locowm_sim::BaseKinematics, p: [f32; 3]) -> [f32; 2] {
+pub(crate) fn payload_xy_in_base(k: &locowm_sim::BaseKinematics, p: [f32; 3]) -> [f32; 2] {
     // rotate (p − base) by the inverse base rotation: v' = v + 2w(u×v)' … done explicitly
     let [x, y, z, w] = k.orientation_xyzw;
     let (qx, qy, qz) = (-x, -y, -z);

@@ -33,11 +33,15 @@ pub enum Suite {
     Success,
     /// The ramp-and-hold drive on flat ground.
     Flat,
+    /// Acceleration compensation: speed steps and a triangle wave on flat ground.
+    Accel,
+    /// Push recovery over a direction × force grid.
+    Push,
 }
 
 impl Suite {
     /// Every suite, in the order `reproduce-tables` runs them.
-    pub const ALL: [Suite; 3] = [Suite::Terrain, Suite::Success, Suite::Flat];
+    pub const ALL: [Suite; 5] = [Suite::Terrain, Suite::Success, Suite::Flat, Suite::Accel, Suite::Push];
 
     /// Its name on the command line and in file paths.
     pub fn name(self) -> &'static str {
@@ -45,6 +49,8 @@ impl Suite {
             Suite::Terrain => "terrain",
             Suite::Success => "success",
             Suite::Flat => "flat",
+            Suite::Accel => "accel",
+            Suite::Push => "push",
         }
     }
 }
@@ -55,7 +61,7 @@ impl std::str::FromStr for Suite {
         Suite::ALL
             .into_iter()
             .find(|v| v.name() == s)
-            .ok_or_else(|| format!("{s:?}: expected terrain, success or flat"))
+            .ok_or_else(|| format!("{s:?}: expected terrain, success, flat, accel or push"))
     }
 }
 

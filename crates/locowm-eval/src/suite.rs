@@ -9,8 +9,11 @@ use locowm_nn::atomic_write;
 use locowm_sim::RobotModel;
 use serde::Serialize;
 
+use crate::accel::{AccelRow, accel_csv, accel_latex, accel_markdown, accel_rows, run_accel};
 use crate::checkpoint::LoadedController;
+use crate::figures::{AccelFigure, PushEnvelopeFigure, PushPolarFigure, write_png_svg};
 use crate::protocol::{EvalError, EvalOptions, run_flat, run_leveling, run_success};
+use crate::push::{PushMap, push_csv, push_latex, push_map, push_markdown, run_push};
 use crate::report::{
     MethodTrials, Report, Suite, flat_csv, flat_latex, flat_markdown, leveling_csv, leveling_latex, leveling_markdown,
     leveling_rows, success_csv, success_latex, success_markdown, success_rows,
@@ -31,6 +34,9 @@ pub enum SuiteError {
     /// An output file could not be written.
     #[error("{0}")]
     Io(#[from] std::io::Error),
+    /// A figure could not be drawn or written.
+    #[error("{0}")]
+    Figure(#[from] crate::figures::FigureError),
 }
 
 /// What a suite wrote.
@@ -105,6 +111,76 @@ pub fn run_suite(
             write_all(out, &report, rows, &success_csv(&report), &md, &success_latex(&report))?;
             md
         }
+        Suite::Accel => {
+            let results = run_each(loaded, model, opts, progress, |c, m, o, p| run_accel(c, m, o, p))?;
+            let rows: Vec<AccelRow> = results.iter().flat_map(|(l, _, r)| accel_rows(l, r)).collect();
+            let md = accel_markdown(&rows, opts);
+            let traces: serde_json::Map<String, serde_json::Value> = results
+                .iter()
+                .map(|(l, _, r)| (l.clone(), serde_json::json!(r.traces)))
+                .collect();
+            let report = Report {
+                suite,
+                options: opts.clone(),
+                wall_s: t0.elapsed().as_secs_f32(),
+                methods: results
+                    .iter()
+                    .map(|(label, checkpoint, r)| MethodTrials {
+                        label: label.clone(),
+                        checkpoint: checkpoint.clone(),
+                        trials: r.trials.clone(),
+                    })
+                    .collect(),
+            };
+            write_all(
+                out,
+                &report,
+                serde_json::json!({"rows": rows, "traces": traces}),
+                &accel_csv(&rows),
+                &md,
+                &accel_latex(&rows, opts),
+            )?;
+            let s = &opts.accel;
+            for (label, _, r) in &results {
+                let fig = AccelFigure {
+                    method: label,
+                    traces: &r.traces,
+                    event: (s.hold_s, s.hold_s + s.event_s),
+                };
+                write_png_svg(&out.join(format!("accel-{}", file_label(label))), &fig)?;
+            }
+            md
+        }
+        Suite::Push => {
+            let results = run_methods(loaded, model, opts, progress, |c, m, o, p| run_push(c, m, o, p))?;
+            let maps: Vec<PushMap> = results
+                .iter()
+                .map(|m| push_map(&m.label, &opts.push, &m.trials))
+                .collect();
+            let md = push_markdown(&maps, opts);
+            let report = Report {
+                suite,
+                options: opts.clone(),
+                wall_s: t0.elapsed().as_secs_f32(),
+                methods: results,
+            };
+            write_all(
+                out,
+                &report,
+                serde_json::json!({"maps": maps}),
+                &push_csv(&maps),
+                &md,
+                &push_latex(&maps, opts),
+            )?;
+            for m in &maps {
+                write_png_svg(
+                    &out.join(format!("push-{}", file_label(&m.method))),
+                    &PushPolarFigure { map: m },
+                )?;
+            }
+            write_png_svg(&out.join("push-envelopes"), &PushEnvelopeFigure { maps: &maps })?;
+            md
+        }
     };
     Ok(SuiteOutput {
         markdown,
@@ -112,7 +188,44 @@ pub fn run_suite(
     })
 }
 
+/// A method label as a file-name part: ASCII letters, digits, `-` and `_` kept, the rest `_`.
+pub fn file_label(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
 fn run_methods<T>(
+    loaded: &mut [LoadedController],
+    model: &RobotModel,
+    opts: &EvalOptions,
+    progress: SuiteProgress<'_>,
+    protocol: impl FnMut(
+        &mut dyn locowm_adapter::Controller,
+        RobotModel,
+        &EvalOptions,
+        &mut dyn FnMut(usize, usize),
+    ) -> Result<Vec<T>, EvalError>,
+) -> Result<Vec<MethodTrials<T>>, SuiteError> {
+    Ok(run_each(loaded, model, opts, progress, protocol)?
+        .into_iter()
+        .map(|(label, checkpoint, trials)| MethodTrials {
+            label,
+            checkpoint,
+            trials,
+        })
+        .collect())
+}
+
+/// Runs `protocol` on each controller: `(label, checkpoint dir, result)`.
+fn run_each<R>(
     loaded: &mut [LoadedController],
     model: &RobotModel,
     opts: &EvalOptions,
@@ -122,25 +235,21 @@ fn run_methods<T>(
         RobotModel,
         &EvalOptions,
         &mut dyn FnMut(usize, usize),
-    ) -> Result<Vec<T>, EvalError>,
-) -> Result<Vec<MethodTrials<T>>, SuiteError> {
-    let mut methods = Vec::new();
+    ) -> Result<R, EvalError>,
+) -> Result<Vec<(String, String, R)>, SuiteError> {
+    let mut out = Vec::new();
     for c in loaded {
         let label = c.label.clone();
-        let trials = protocol(c.controller.as_mut(), model.clone(), opts, &mut |done, total| {
+        let r = protocol(c.controller.as_mut(), model.clone(), opts, &mut |done, total| {
             progress(&label, done, total)
         })
         .map_err(|source| SuiteError::Protocol {
             dir: c.dir.clone(),
             source,
         })?;
-        methods.push(MethodTrials {
-            label: c.label.clone(),
-            checkpoint: c.dir.display().to_string(),
-            trials,
-        });
+        out.push((label, c.dir.display().to_string(), r));
     }
-    Ok(methods)
+    Ok(out)
 }
 
 fn write_all<T: Serialize>(

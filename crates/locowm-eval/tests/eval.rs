@@ -387,3 +387,112 @@ fn task_return_counts_steps_and_episodes() {
         "{r:?}"
     );
 }
+
+/// A standing robot in the acceleration suite: it never moves, so its tracking error is the
+/// RMS of the command over the measured window (computed here from the profile itself), its
+/// pitch stays at its stance tilt (−1.7° with the payload on the back) where θ* is 0, and it
+/// keeps the payload. The suite writes its tables and one figure per method as PNG and SVG.
+#[test]
+fn issue_18_accel_suite_on_a_standing_robot() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let dir = tempdir("accel");
+    let mut loaded = vec![locowm_eval::checkpoint::LoadedController {
+        label: "Stand still".into(),
+        dir: dir.clone(),
+        controller: Box::new(Stand),
+    }];
+    let opts = EvalOptions {
+        trials: 2,
+        ..EvalOptions::default()
+    };
+    let out = locowm_eval::suite::run_suite(Suite::Accel, &mut loaded, &model, &opts, &dir, &mut |_, _, _| {}).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    let rows = json["aggregate"]["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{}", out.markdown);
+    let s = &opts.accel;
+    for (row, p) in rows.iter().zip(locowm_eval::accel::AccelProfile::ALL) {
+        assert_eq!(row["profile"], p.name());
+        let (command, duration) = s.profile(p);
+        let steps = (duration / 0.02).round() as usize;
+        let from = (s.settle_s / 0.02).round() as usize;
+        let sq: f64 = (from..steps)
+            .map(|k| f64::from(command.at((k + 1) as f32 * 0.02)[0]).powi(2))
+            .sum();
+        let expect = (sq / (steps - from) as f64).sqrt();
+        let e = row["e_track"].as_f64().unwrap();
+        assert!(
+            (e - expect).abs() < 0.02,
+            "{}: e_track {e}, the command's RMS {expect}",
+            p.name()
+        );
+        let tilt = row["tilt_error_deg"][0].as_f64().unwrap();
+        assert!(
+            (1.0..2.5).contains(&tilt),
+            "{}: tilt RMS {tilt} is the stance tilt",
+            p.name()
+        );
+        assert_eq!(row["kept_pct"].as_f64().unwrap(), 100.0);
+    }
+    let traces = &json["aggregate"]["traces"]["Stand still"];
+    assert_eq!(traces[0]["t"].as_array().unwrap().len(), 750, "15 s at 50 Hz");
+    for ext in ["png", "svg"] {
+        let f = dir.join(format!("accel-Stand_still.{ext}"));
+        assert!(
+            std::fs::metadata(&f).map(|m| m.len() > 1000).unwrap_or(false),
+            "{}",
+            f.display()
+        );
+    }
+    assert!(out.markdown.contains("| Stand still | steps |"), "{}", out.markdown);
+}
+
+/// A standing robot shoved for 0.1 s: 50 N (a 0.25 m/s kick) leaves it standing with the
+/// payload on in every direction; the suite writes the success table, one polar map per
+/// method and the envelope overlay.
+#[test]
+fn issue_18_push_suite_on_a_standing_robot() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let dir = tempdir("push");
+    let mut loaded = vec![locowm_eval::checkpoint::LoadedController {
+        label: "Stand".into(),
+        dir: dir.clone(),
+        controller: Box::new(Stand),
+    }];
+    let opts = EvalOptions {
+        push: locowm_eval::push::PushSettings {
+            directions: 4,
+            forces_n: vec![50.0, 1500.0],
+            trials: 1,
+            ..Default::default()
+        },
+        ..EvalOptions::default()
+    };
+    let out = locowm_eval::suite::run_suite(Suite::Push, &mut loaded, &model, &opts, &dir, &mut |_, _, _| {}).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    let map = &json["aggregate"]["maps"][0];
+    for d in 0..4 {
+        assert_eq!(map["rate"][d][0], 1.0, "50 N from direction {d}: {map}");
+    }
+    // 1500 N for 0.1 s is a 7.5 m/s kick: nothing stays up
+    assert_eq!(map["by_force"][1], 0.0, "{map}");
+    for stem in ["push-Stand", "push-envelopes"] {
+        for ext in ["png", "svg"] {
+            let f = dir.join(format!("{stem}.{ext}"));
+            assert!(
+                std::fs::metadata(&f).map(|m| m.len() > 1000).unwrap_or(false),
+                "{}",
+                f.display()
+            );
+        }
+    }
+    assert!(out.markdown.contains("| Stand | 100.0 | 0.0 |"), "{}", out.markdown);
+}
+
+fn tempdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("locowm-eval-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}

@@ -23,6 +23,11 @@ pub use locowm_spec::{
 use locowm_spec::{LEG_ACTION_SCALE, LEG_FILTER_HZ, WHEEL_ACTION_SCALE, WHEEL_FILTER_HZ};
 
 const IDEAL_GRAVITY_HZ: f32 = 1.0;
+/// Filtered horizontal accelerations below this are treated as zero by the ideal gravity,
+/// m/s² (reference §6).
+pub const IDEAL_GRAVITY_DEAD_BAND: f32 = 0.1;
+/// Gain on the filtered horizontal acceleration in the ideal gravity (reference §6).
+pub const IDEAL_GRAVITY_GAIN: f32 = 1.5;
 const G: f32 = 9.81;
 
 /// First-order low-pass coefficient at control rate `1/dt` for cut-off `hz`.
@@ -598,6 +603,12 @@ impl Go2wVecEnv {
         }
     }
 
+    /// The 1 Hz-filtered world-frame horizontal base acceleration of environment `i` that its
+    /// ideal gravity is made from (before the dead band and gain), m/s².
+    pub fn ideal_acceleration(&self, i: usize) -> [f32; 2] {
+        self.envs[i].ideal_acc
+    }
+
     /// Relief under environment `i`'s height scan: max − min of the terrain height at the
     /// 17 × 11 scan points (1.6 m × 1.0 m, yaw-aligned, unclamped), m. The evaluation gates its
     /// metrics on this exceeding 0.015 m (reference §11).
@@ -1013,7 +1024,13 @@ impl Env {
     /// The ideal projected gravity in the base frame from the filtered horizontal
     /// acceleration (reference §6: 0.1 m/s² dead band, gain 1.5).
     fn ideal_gravity_b(&self) -> [f32; 3] {
-        let db = |a: f32| if a.abs() < 0.1 { 0.0 } else { 1.5 * a };
+        let db = |a: f32| {
+            if a.abs() < IDEAL_GRAVITY_DEAD_BAND {
+                0.0
+            } else {
+                IDEAL_GRAVITY_GAIN * a
+            }
+        };
         let (ax, ay) = (db(self.ideal_acc[0]), db(self.ideal_acc[1]));
         let g = Vector::new(-ax, -ay, -G).normalize();
         rotate_inv(self.world.base_pose().rotation, g)

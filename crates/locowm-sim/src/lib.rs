@@ -22,7 +22,8 @@ mod world;
 pub use config::{EnvConfig, Randomization, Task, TerrainChoice};
 pub use env::{
     ACTIONS, BaseKinematics, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY,
-    POLICY_OBS, PushEvent, SCAN_POINTS, StepInfo, StepOutput, WM_TARGET, lowpass_alpha,
+    IDEAL_GRAVITY_DEAD_BAND, IDEAL_GRAVITY_GAIN, POLICY_OBS, PushEvent, SCAN_POINTS, StepInfo, StepOutput, WM_TARGET,
+    lowpass_alpha,
 };
 pub use world::{
     Actuation, Ground, PLATFORM_TOP_Z, PayloadConfig, PayloadRanges, PayloadStatus, PhysicalVariation, PhysicsConfig,

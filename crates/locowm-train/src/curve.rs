@@ -4,24 +4,11 @@
 use std::path::Path;
 
 use plotters::prelude::*;
-use plotters::style::{FontStyle, register_font};
+
+pub use locowm_eval::figures::{FONT_FAMILY, register_bundled_font};
 
 use crate::error::TrainError;
 use crate::log::LogTable;
-
-/// DejaVu Sans (Bitstream Vera licence, `fonts/DejaVuSans-LICENSE.txt`).
-static FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
-/// The family name the bundled font is registered under.
-pub const FONT_FAMILY: &str = "locowm-sans";
-
-/// Registers the bundled font with plotters (once per process).
-pub fn register_bundled_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // the bytes are a valid TrueType font; the figure test draws text with it
-        let _ = register_font(FONT_FAMILY, FontStyle::Normal, FONT);
-    });
-}
 
 /// One line of a panel: its points, legend (empty: none) and colour.
 type Series = (Vec<(f64, f64)>, &'static str, RGBColor);

@@ -128,6 +128,7 @@ pub fn validate(ctl: &mut dyn Controller, model: &RobotModel, sel: &SelectConfig
             seed: sel.seed,
             speed,
             ramp_s: 2.5,
+            ..EvalOptions::default()
         };
         let trials = run_flat(ctl, model.clone(), &opts, &mut |_, _| {})?;
         falls += trials.iter().filter(|t| t.fell).count();
