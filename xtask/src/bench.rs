@@ -10,7 +10,7 @@ use crate::Flags;
 
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let Some(which) = args.first() else {
-        bail!("bench needs a target: nn or ppo")
+        bail!("bench needs a target: sim, nn, ppo or wmqp")
     };
     let mut flags = Flags::new(&args[1..]);
     match which.as_str() {
@@ -42,7 +42,19 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             }
             bench_sim(as_json, steps, mujoco, rounds)
         }
-        other => bail!("unknown bench {other:?}: expected sim, nn or ppo"),
+        "wmqp" => {
+            let as_json = flags.switch("--json");
+            let stage1 = flags
+                .value("--stage1")?
+                .unwrap_or_else(|| "assets/checkpoints/stage1".into());
+            let steps: usize = flags.parsed("--steps")?.unwrap_or(500);
+            flags.finish()?;
+            if steps < 10 {
+                bail!("--steps must be at least 10");
+            }
+            bench_wmqp(as_json, std::path::Path::new(&stage1), steps)
+        }
+        other => bail!("unknown bench {other:?}: expected sim, nn, ppo or wmqp"),
     }
 }
 
@@ -562,6 +574,133 @@ impl MujocoScene {
         }
         Ok(total)
     }
+}
+
+fn percentiles(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (at(0.5), at(0.99), v[v.len() - 1])
+}
+
+/// Per-step latency, batch 1 (single-threaded paths), of the base policy, the LocoWM composition
+/// (base, world model, adapter; the adapter's weights drawn at random: the latency does not
+/// depend on them), the world model's forecast Jacobian alone, and WM-QP (base, forecast,
+/// Jacobian, QP), on observations recorded from the base policy driving on flat ground.
+fn bench_wmqp(as_json: bool, stage1: &std::path::Path, steps: usize) -> Result<()> {
+    use locowm_adapter::checkpoint::{CheckpointDir, Verify};
+    use locowm_adapter::{Controller, MlpController, ResidualController};
+    use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, TerrainChoice, default_urdf};
+    let ck = CheckpointDir::open(stage1, Verify::Manifest)?;
+    let actor = ck.actor()?;
+    let wm = ck.substate_model("world_model.safetensors")?;
+    let cfg_path = crate::paths::resolve(std::path::Path::new(crate::wmqp::WMQP_PROFILE))?;
+    let cfg = locowm_train::wmqp::WmQpConfig::from_toml_file(&cfg_path)?;
+    let model = RobotModel::load(&default_urdf())?;
+    let settings = cfg.settings(&model);
+    // observations of the base policy following a speed step, so the QPs see accelerations
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let obs: Vec<Vec<f32>> = pool.install(|| {
+        let mut env = Go2wVecEnv::new(
+            EnvConfig {
+                terrain: TerrainChoice::Flat,
+                ..Default::default()
+            },
+            model.clone(),
+            1,
+        );
+        env.set_command_profile(Some(locowm_sim::commands::CommandProfile::Steps {
+            values: vec![0.0, 1.0, -1.0, 1.0, 0.0],
+            hold_s: 2.0,
+        }));
+        env.reset(3);
+        let mut base = MlpController::new(actor.clone());
+        let mut a = vec![0.0f32; 16];
+        (0..steps)
+            .map(|_| {
+                let o = env.observations().0.to_vec();
+                base.act(&o, 1, &mut a);
+                env.step(&a);
+                o
+            })
+            .collect()
+    });
+    let mut rng = Rng::seed_from_u64(7);
+    let adapter = Mlp::new(&MlpConfig::new(&[locowm_sim::spec::ADAPTER_IN, 256, 128, 16]), &mut rng);
+    type Case<'a> = (&'a str, Box<dyn FnMut(&[f32])>);
+    let mut cases: Vec<Case> = Vec::new();
+    let mut base = MlpController::new(actor.clone());
+    let mut out = vec![0.0f32; 16];
+    cases.push(("base policy", Box::new(move |o| base.act(o, 1, &mut out))));
+    let mut locowm = ResidualController::new(actor.clone(), wm.clone(), adapter);
+    let mut out = vec![0.0f32; 16];
+    cases.push((
+        "LocoWM (base + world model + adapter)",
+        Box::new(move |o| locowm.act(o, 1, &mut out)),
+    ));
+    let mut wm_j = wm.clone();
+    let mut base_j = MlpController::new(actor.clone());
+    let (mut ab, mut z, mut j) = (vec![0.0f32; 16], vec![0.0f32; 45], vec![0.0f32; 45 * 16]);
+    cases.push((
+        "base + forecast + full Jacobian (forward mode, 16 tangents)",
+        Box::new(move |o| {
+            base_j.act(o, 1, &mut ab);
+            wm_j.forecast_jacobian(o, &ab, &mut z, &mut j);
+        }),
+    ));
+    let mut wm_r = wm.clone();
+    let mut base_r = MlpController::new(actor.clone());
+    let rows: Vec<usize> = (0..5).flat_map(|k| [9 * k + 6, 9 * k + 7]).collect();
+    let (mut ab, mut z, mut j) = (vec![0.0f32; 16], vec![0.0f32; 45], vec![0.0f32; 10 * 16]);
+    cases.push((
+        "base + forecast + gravity-x/y rows (reverse mode, 10 adjoints)",
+        Box::new(move |o| {
+            base_r.act(o, 1, &mut ab);
+            wm_r.forecast_jacobian_rows(o, &ab, &rows, &mut z, &mut j);
+        }),
+    ));
+    let qp = std::rc::Rc::new(std::cell::RefCell::new(locowm_adapter::wmqp::WmQpController::new(
+        actor, wm, settings,
+    )?));
+    let mut out = vec![0.0f32; 16];
+    let in_case = qp.clone();
+    cases.push((
+        "WM-QP (base + forecast + Jacobian + clarabel QP)",
+        Box::new(move |o| in_case.borrow_mut().act(o, 1, &mut out)),
+    ));
+    let mut rows = Vec::new();
+    {
+        for (name, f) in &mut cases {
+            for o in obs.iter().take(20) {
+                f(o);
+            }
+            let t: Vec<f64> = obs
+                .iter()
+                .map(|o| {
+                    let t0 = Instant::now();
+                    f(o);
+                    t0.elapsed().as_secs_f64() * 1e6
+                })
+                .collect();
+            let (p50, p99, max) = percentiles(t);
+            if !as_json {
+                eprintln!("{name:>50}: p50 {p50:>8.1} µs, p99 {p99:>8.1} µs, max {max:>8.1} µs");
+            }
+            rows.push(json!({"case": name, "p50_us": p50, "p99_us": p99, "max_us": max}));
+        }
+    }
+    drop(cases);
+    let c = qp.borrow().counters();
+    if !as_json {
+        eprintln!(
+            "WM-QP: {} QPs solved, {} infeasible, {} failed, {} non-finite",
+            c.solved, c.infeasible, c.failed, c.nonfinite
+        );
+    }
+    println!(
+        "{}",
+        json!({"bench": "wmqp", "steps": steps, "threads": 1, "cases": rows, "qp": c})
+    );
+    Ok(())
 }
 
 #[cfg(test)]

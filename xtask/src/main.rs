@@ -17,6 +17,7 @@ mod rollout;
 mod train;
 mod train_wm;
 mod wm_eval;
+mod wmqp;
 
 /// rapier allocates inside every physics substep; mimalloc's per-thread heaps keep that
 /// from serialising the parallel environments.
@@ -73,6 +74,10 @@ commands:
                       steps and a triangle wave) or push recovery (directions x forces), for
                       each controller; writes metrics.json, metrics.csv, table.md, a LaTeX
                       booktabs table.tex, and for accel/push the figures (PNG and SVG)
+  make-wmqp [--stage1 assets/checkpoints/stage1] [--config configs/wmqp.toml] [--out assets/checkpoints/wmqp]
+                      the WM-QP baseline's checkpoint: the Stage-1 actor and world model
+                      (copied, sha256 in the manifest) and wmqp.toml (the profile's QP
+                      weights and budgets, the joint limits from the URDF)
   reproduce-tables [--trials N] [--out results] [--train [--config FILE]]
                       every eval suite (terrain, success, flat, accel, push) on every committed checkpoint
                       in assets/checkpoints/ (one column per method); --train first trains (or
@@ -119,6 +124,7 @@ fn run() -> Result<()> {
         "task-return" => eval::task_return(rest),
         "train-stage1" => train::run(rest),
         "eval" => eval::run(rest),
+        "make-wmqp" => wmqp::run(rest),
         "reproduce-tables" => reproduce::run(rest),
         "train-wm" => train_wm::run(rest),
         "eval-wm" => wm_eval::run(rest),

@@ -1,7 +1,8 @@
 //! `cargo xtask reproduce-tables [--trials N] [--out DIR] [--train [--config FILE]]`: every
 //! evaluation suite on every committed checkpoint under `assets/checkpoints/`, or, with
 //! `--train`, on runs trained (or resumed) first: Stage 1 (`--config`, default the quick
-//! profile), End-to-End, then React, Recon and LocoWM on that Stage-1 run's selected policy.
+//! profile), WM-QP on it (`configs/wmqp.toml`), End-to-End, then React, Recon and LocoWM on
+//! that Stage-1 run's selected policy.
 
 use std::path::PathBuf;
 
@@ -59,6 +60,13 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             crate::train::train_e2e_run(&e2e_config, &e2e, resume(&e2e), None)?,
         ));
         trained.push("End-to-End");
+        let wmqp = crate::wmqp::make(
+            &base,
+            std::path::Path::new(crate::wmqp::WMQP_PROFILE),
+            std::path::Path::new("runs/reproduce-wmqp"),
+        )?;
+        dirs.push((Some("WM-QP".into()), wmqp));
+        trained.push("WM-QP");
         let s2_config = crate::paths::resolve(std::path::Path::new(crate::train::STAGE2_QUICK))?;
         for v in [Variant::React, Variant::Recon, Variant::Locowm] {
             let d = PathBuf::from(format!("runs/reproduce-{}", v.name()));

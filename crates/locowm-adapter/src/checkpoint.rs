@@ -224,7 +224,21 @@ pub struct Manifest {
     /// A Stage-2 adapter: which variant, so the loader builds the right controller.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub variant: Option<Variant>,
+    /// An online planner on the frozen Stage-1 models instead of a learned adapter.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planner: Option<Planner>,
 }
+
+/// Online planners a checkpoint can hold.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Planner {
+    /// WM-QP: a QP over the linearised world model ([`crate::wmqp`]), settings in `wmqp.toml`.
+    WmQp,
+}
+
+/// The settings file of a WM-QP checkpoint.
+pub const WMQP_FILE: &str = "wmqp.toml";
 
 /// sha256 of `bytes`, lower-case hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
@@ -442,6 +456,19 @@ pub fn load_controller(dir: &Path, verify: Verify) -> Result<LoadedController, C
     let method = ck.manifest.as_ref().and_then(|m| m.method.clone());
     let actor = ck.actor()?;
     let variant = ck.manifest.as_ref().and_then(|m| m.variant);
+    if ck.manifest.as_ref().and_then(|m| m.planner) == Some(Planner::WmQp) {
+        let wm = ck.substate_model("world_model.safetensors")?;
+        check_horizon(&ck, "world_model.safetensors", &wm, locowm_spec::HORIZON)?;
+        let path = ck.file(WMQP_FILE)?;
+        let settings = crate::wmqp::WmQpSettings::load(&path, wm.horizon()).map_err(|e| err(&path, "wmqp", e))?;
+        let controller =
+            crate::wmqp::WmQpController::new(actor, wm, settings).map_err(|e| err(&path, "wmqp", e.to_string()))?;
+        return Ok(LoadedController {
+            label: method.unwrap_or_else(|| "WM-QP".into()),
+            dir: dir.to_path_buf(),
+            controller: Box::new(controller),
+        });
+    }
     if variant.is_none() && !dir.join("adapter.safetensors").exists() {
         return Ok(LoadedController {
             label: method.unwrap_or_else(|| "Base Policy".into()),

@@ -16,6 +16,7 @@
 #![warn(missing_docs)]
 
 pub mod checkpoint;
+pub mod wmqp;
 
 use locowm_nn::{Mlp, MlpWorkspace, Parallelism};
 use locowm_wm::SubstatePredictor;
@@ -28,6 +29,11 @@ pub trait Controller {
     fn action_dim(&self) -> usize;
     /// Writes `batch × action_dim` actions for the rows of `obs`.
     fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]);
+    /// Named event counts since it was built (e.g. WM-QP's fallbacks), for evaluation
+    /// reports; none by default.
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        Vec::new()
+    }
 }
 
 /// A bare base policy (its actor's mean) is a controller.

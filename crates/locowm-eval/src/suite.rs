@@ -51,6 +51,28 @@ pub struct SuiteOutput {
 /// Progress of a suite: `(method label, steps done, steps in all)`.
 pub type SuiteProgress<'a> = &'a mut dyn FnMut(&str, usize, usize);
 
+type Counters = Vec<(String, Vec<(&'static str, u64)>)>;
+
+thread_local! {
+    /// The controllers' counters over the suite running on this thread (see
+    /// `locowm_adapter::Controller::counters`), gathered by `run_each`.
+    static COUNTERS: std::cell::RefCell<Counters> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// The counters as JSON and as a Markdown note (empty when no controller counts anything).
+fn counters_report(c: &Counters) -> (serde_json::Value, String) {
+    let mut json = serde_json::Map::new();
+    let mut md = String::new();
+    for (label, list) in c {
+        let obj: serde_json::Map<String, serde_json::Value> =
+            list.iter().map(|(k, v)| (k.to_string(), (*v).into())).collect();
+        json.insert(label.clone(), obj.into());
+        let text: Vec<String> = list.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        md.push_str(&format!("\n{label}: {}.\n", text.join(", ")));
+    }
+    (json.into(), md)
+}
+
 /// Runs `suite` on every controller in `loaded`, one after the other, and writes its files
 /// into `out`.
 pub fn run_suite(
@@ -62,6 +84,7 @@ pub fn run_suite(
     progress: SuiteProgress<'_>,
 ) -> Result<SuiteOutput, SuiteError> {
     let t0 = Instant::now();
+    COUNTERS.with(|cell| cell.borrow_mut().clear());
     let markdown = match suite {
         Suite::Terrain | Suite::Flat => {
             let protocol = if suite == Suite::Flat { run_flat } else { run_leveling };
@@ -182,6 +205,23 @@ pub fn run_suite(
             md
         }
     };
+    let (json, note) = COUNTERS.with(|cell| counters_report(&cell.borrow()));
+    let markdown = if note.is_empty() {
+        markdown
+    } else {
+        // the counters go beside the tables: into metrics.json and after the Markdown table
+        let path = out.join("metrics.json");
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path)?).map_err(std::io::Error::other)?;
+        v["counters"] = json;
+        atomic_write(
+            &path,
+            serde_json::to_string_pretty(&v).expect("JSON serialises").as_bytes(),
+        )?;
+        let md = format!("{markdown}{note}");
+        atomic_write(&out.join("table.md"), md.as_bytes())?;
+        md
+    };
     Ok(SuiteOutput {
         markdown,
         wall_s: t0.elapsed().as_secs_f32(),
@@ -240,6 +280,7 @@ fn run_each<R>(
     let mut out = Vec::new();
     for c in loaded {
         let label = c.label.clone();
+        let before = c.controller.counters();
         let r = protocol(c.controller.as_mut(), model.clone(), opts, &mut |done, total| {
             progress(&label, done, total)
         })
@@ -247,6 +288,14 @@ fn run_each<R>(
             dir: c.dir.clone(),
             source,
         })?;
+        let after = c.controller.counters();
+        let delta: Vec<(&'static str, u64)> = after
+            .iter()
+            .map(|&(name, v)| (name, v - before.iter().find(|b| b.0 == name).map_or(0, |b| b.1)))
+            .collect();
+        if !delta.is_empty() {
+            COUNTERS.with(|cell| cell.borrow_mut().push((label.clone(), delta)));
+        }
         out.push((label, c.dir.display().to_string(), r));
     }
     Ok(out)

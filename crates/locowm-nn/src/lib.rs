@@ -29,7 +29,7 @@ pub use adam::{Adam, clip_grad_norm, grad_norm};
 pub use checkpoint::{FORMAT_VERSION, Tensor, TensorFile, atomic_write, check_meta};
 pub use error::NnError;
 pub use gaussian::{DiagGaussian, StdParam, kl_diag, standard_normal};
-pub use mlp::{Mlp, MlpConfig, MlpWorkspace};
+pub use mlp::{JacobianWorkspace, Mlp, MlpConfig, MlpWorkspace};
 pub use normalizer::EmpiricalNormalizer;
 pub use par::Parallelism;
 

@@ -598,6 +598,176 @@ impl Mlp {
     }
 }
 
+/// Scratch for [`Mlp::input_jacobian`] and [`Mlp::input_jacobian_rows`]: the tangents (or
+/// adjoints) of one layer and the next, and the activations of a batch-1 forward pass.
+#[derive(Clone, Debug)]
+pub struct JacobianWorkspace {
+    k: usize,
+    m: usize,
+    cur: Vec<f32>,
+    next: Vec<f32>,
+    ws: MlpWorkspace,
+}
+
+impl Mlp {
+    /// A workspace for Jacobians with respect to `k` input columns (forward mode).
+    pub fn jacobian_workspace(&self, k: usize) -> JacobianWorkspace {
+        self.jacobian_workspace_rows(k, k)
+    }
+
+    /// A workspace for Jacobians of up to `m` output rows with respect to `k` input columns
+    /// (reverse mode, [`Mlp::input_jacobian_rows`]; forward mode too).
+    pub fn jacobian_workspace_rows(&self, k: usize, m: usize) -> JacobianWorkspace {
+        let widest = self.sizes.iter().copied().max().unwrap_or(0);
+        let n = widest * k.max(m);
+        JacobianWorkspace {
+            k,
+            m,
+            cur: vec![0.0; n],
+            next: vec![0.0; n],
+            ws: self.workspace(1),
+        }
+    }
+
+    /// Batch-1 forward pass and the Jacobian of the output rows `rows` with respect to the `k`
+    /// input columns `first..first + k`, by reverse mode: one adjoint per selected row pulled
+    /// back through every layer (`G ← (G · D_l) · W_l`). Cheaper than [`Mlp::input_jacobian`]
+    /// when fewer rows are needed than there are columns' worth of forward tangents. Writes the
+    /// whole output to `y` and the Jacobian row-major (`rows.len() × k`) to `jac`.
+    /// Allocation-free with a workspace from [`Mlp::jacobian_workspace_rows`].
+    ///
+    /// # Panics
+    /// On shapes that do not match the network or the workspace, or a row out of range.
+    pub fn input_jacobian_rows(
+        &self,
+        x: &[f32],
+        rows: &[usize],
+        first: usize,
+        ws: &mut JacobianWorkspace,
+        y: &mut [f32],
+        jac: &mut [f32],
+    ) {
+        let (k, m) = (ws.k, rows.len());
+        assert!(m <= ws.m, "input_jacobian_rows: more rows than the workspace holds");
+        assert!(
+            first + k <= self.input_dim(),
+            "input_jacobian_rows: columns out of range"
+        );
+        assert!(
+            rows.iter().all(|&r| r < self.output_dim()),
+            "input_jacobian_rows: row out of range"
+        );
+        assert_eq!(y.len(), self.output_dim(), "input_jacobian_rows: output shape");
+        assert_eq!(jac.len(), m * k, "input_jacobian_rows: Jacobian shape");
+        y.copy_from_slice(self.forward_one(x, &mut ws.ws));
+        let last = self.num_layers() - 1;
+        // G = the selected rows of the last layer's weights (m × its fan-in)
+        let fan_in = self.sizes[last];
+        let (w, _) = self.layer(last);
+        for (r, &o) in rows.iter().enumerate() {
+            ws.cur[r * fan_in..(r + 1) * fan_in].copy_from_slice(&w[o * fan_in..(o + 1) * fan_in]);
+        }
+        for l in (0..last).rev() {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let act = &ws.ws.acts[l][..fan_out];
+            let (w, _) = self.layer(l);
+            let cur = &mut ws.cur[..m * fan_out];
+            for row in cur.chunks_exact_mut(fan_out) {
+                for (g, &a) in row.iter_mut().zip(act) {
+                    *g *= if a > 0.0 { 1.0 } else { a + 1.0 };
+                }
+            }
+            if l == 0 {
+                jac.fill(0.0);
+                for r in 0..m {
+                    let out = &mut jac[r * k..(r + 1) * k];
+                    for (j, &g) in cur[r * fan_out..(r + 1) * fan_out].iter().enumerate() {
+                        if g != 0.0 {
+                            for (o, &wj) in out.iter_mut().zip(&w[j * fan_in + first..j * fan_in + first + k]) {
+                                *o += g * wj;
+                            }
+                        }
+                    }
+                }
+                return;
+            }
+            let next = &mut ws.next[..m * fan_in];
+            next.fill(0.0);
+            for r in 0..m {
+                let out = &mut next[r * fan_in..(r + 1) * fan_in];
+                for (j, &g) in cur[r * fan_out..(r + 1) * fan_out].iter().enumerate() {
+                    if g != 0.0 {
+                        for (o, &wj) in out.iter_mut().zip(&w[j * fan_in..(j + 1) * fan_in]) {
+                            *o += g * wj;
+                        }
+                    }
+                }
+            }
+            std::mem::swap(&mut ws.cur, &mut ws.next);
+        }
+        // a single-layer network: the Jacobian is the selected rows' columns
+        let (w, _) = self.layer(0);
+        let fan_in = self.sizes[0];
+        for (r, &o) in rows.iter().enumerate() {
+            jac[r * k..(r + 1) * k].copy_from_slice(&w[o * fan_in + first..o * fan_in + first + k]);
+        }
+    }
+
+    /// Batch-1 forward pass and the Jacobian of the output with respect to the `k` input
+    /// columns `first..first + k`, by forward mode: `k` tangents pushed through every layer
+    /// (`T_l = D_l · W_l · T_{l−1}`, `D_l` the ELU derivative from its output: 1 where the
+    /// output is positive, `y + 1` elsewhere). Writes the output to `y` and the Jacobian
+    /// row-major (`output × k`) to `jac`. Allocation-free with a workspace from
+    /// [`Mlp::jacobian_workspace`]; forward mode costs `k` tangents where reverse mode would
+    /// cost one backward pass per output.
+    ///
+    /// # Panics
+    /// On shapes that do not match the network or the workspace.
+    pub fn input_jacobian(&self, x: &[f32], first: usize, ws: &mut JacobianWorkspace, y: &mut [f32], jac: &mut [f32]) {
+        let k = ws.k;
+        assert!(first + k <= self.input_dim(), "input_jacobian: columns out of range");
+        assert_eq!(y.len(), self.output_dim(), "input_jacobian: output shape");
+        assert_eq!(jac.len(), self.output_dim() * k, "input_jacobian: Jacobian shape");
+        y.copy_from_slice(self.forward_one(x, &mut ws.ws));
+        let last = self.num_layers() - 1;
+        for l in 0..=last {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w, _) = self.layer(l);
+            let next = &mut ws.next[..fan_out * k];
+            if l == 0 {
+                for i in 0..fan_out {
+                    next[i * k..(i + 1) * k].copy_from_slice(&w[i * fan_in + first..i * fan_in + first + k]);
+                }
+            } else {
+                let cur = &ws.cur[..fan_in * k];
+                next.fill(0.0);
+                for i in 0..fan_out {
+                    let row = &w[i * fan_in..(i + 1) * fan_in];
+                    let out = &mut next[i * k..(i + 1) * k];
+                    for (j, &wij) in row.iter().enumerate() {
+                        if wij != 0.0 {
+                            for (o, &t) in out.iter_mut().zip(&cur[j * k..(j + 1) * k]) {
+                                *o += wij * t;
+                            }
+                        }
+                    }
+                }
+            }
+            if l < last {
+                let act = &ws.ws.acts[l][..fan_out];
+                for (i, &a) in act.iter().enumerate() {
+                    let d = if a > 0.0 { 1.0 } else { a + 1.0 };
+                    for v in &mut next[i * k..(i + 1) * k] {
+                        *v *= d;
+                    }
+                }
+            }
+            std::mem::swap(&mut ws.cur, &mut ws.next);
+        }
+        jac.copy_from_slice(&ws.cur[..self.output_dim() * k]);
+    }
+}
+
 /// `out = input · Wᵀ` for the row-major `input` (`rows × fan_in`) and `W` (`fan_out × fan_in`).
 fn rows_times_wt(out: &mut [f32], input: &[f32], w: &[f32], fan_in: usize, fp: faer::Par) {
     let rows = input.len() / fan_in;

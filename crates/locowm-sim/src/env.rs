@@ -23,11 +23,7 @@ pub use locowm_spec::{
 use locowm_spec::{LEG_ACTION_SCALE, LEG_FILTER_HZ, WHEEL_ACTION_SCALE, WHEEL_FILTER_HZ};
 
 const IDEAL_GRAVITY_HZ: f32 = 1.0;
-/// Filtered horizontal accelerations below this are treated as zero by the ideal gravity,
-/// m/s² (reference §6).
-pub const IDEAL_GRAVITY_DEAD_BAND: f32 = 0.1;
-/// Gain on the filtered horizontal acceleration in the ideal gravity (reference §6).
-pub const IDEAL_GRAVITY_GAIN: f32 = 1.5;
+pub use locowm_spec::{IDEAL_GRAVITY_DEAD_BAND, IDEAL_GRAVITY_GAIN};
 const G: f32 = 9.81;
 
 /// First-order low-pass coefficient at control rate `1/dt` for cut-off `hz`.
@@ -1076,6 +1072,7 @@ impl Env {
         put(&mut self.obs, &self.h_jvel.0.data, &mut at);
         put(&mut self.obs, &last, &mut at);
         debug_assert_eq!(at, POLICY_OBS);
+        debug_assert_eq!(locowm_spec::obs::LAST_ACTION + ACTIONS, POLICY_OBS);
 
         let mut at = 0;
         put(&mut self.critic, &self.h_cmd.data, &mut at);

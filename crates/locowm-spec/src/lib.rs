@@ -43,6 +43,35 @@ pub const LEG_FILTER_HZ: f32 = 5.0;
 /// Cut-off of the first-order low-pass filter on raw wheel actions, Hz (reference §0).
 pub const WHEEL_FILTER_HZ: f32 = 15.0;
 
+/// Filtered horizontal accelerations below this are treated as zero by the ideal gravity,
+/// m/s² (reference §6).
+pub const IDEAL_GRAVITY_DEAD_BAND: f32 = 0.1;
+/// Gain on the filtered horizontal acceleration in the ideal gravity (reference §6).
+pub const IDEAL_GRAVITY_GAIN: f32 = 1.5;
+
+/// Where each term sits in the [`POLICY_OBS`]-wide policy observation: [`HISTORY`] frames of a
+/// term, oldest first, one term after another, then the last raw action (locowm-sim writes it
+/// in this order).
+pub mod obs {
+    use super::{ACTIONS, HISTORY};
+    /// Velocity command (vx, vy, ωz) frames.
+    pub const COMMAND: usize = 0;
+    /// Base angular velocity frames (× 0.25).
+    pub const ANG_VEL: usize = COMMAND + 3 * HISTORY;
+    /// Projected gravity frames.
+    pub const GRAVITY: usize = ANG_VEL + 3 * HISTORY;
+    /// Joint position (relative to q0) frames.
+    pub const JOINT_POS: usize = GRAVITY + 3 * HISTORY;
+    /// Joint velocity (× 0.05) frames.
+    pub const JOINT_VEL: usize = JOINT_POS + ACTIONS * HISTORY;
+    /// The last raw action.
+    pub const LAST_ACTION: usize = JOINT_VEL + ACTIONS * HISTORY;
+    /// Offset of frame `f` (0 = oldest) of a term of width `dim` starting at `term`.
+    pub const fn frame(term: usize, dim: usize, f: usize) -> usize {
+        term + f * dim
+    }
+}
+
 /// The 16 actuated joints in the order used by actions, joint observations and torques:
 /// the 12 leg joints leg-major (FR, FL, RR, RL; hip, thigh, calf), then the 4 wheels in the
 /// same leg order. See docs/decisions.md, "Joint order".
@@ -65,5 +94,11 @@ mod tests {
         assert_eq!(ADAPTER_IN, 323);
         assert_eq!(RECON_ADAPTER_IN, 287);
         assert_eq!(CRITIC_OBS_TRANSPORT - CRITIC_OBS_LOCOMOTION, 36);
+        assert_eq!(obs::LAST_ACTION + ACTIONS, POLICY_OBS);
+        assert_eq!(
+            (obs::ANG_VEL, obs::GRAVITY, obs::JOINT_POS, obs::JOINT_VEL),
+            (18, 36, 54, 150)
+        );
+        assert_eq!(obs::frame(obs::COMMAND, 3, HISTORY - 1), 15, "the newest command");
     }
 }

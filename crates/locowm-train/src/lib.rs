@@ -31,6 +31,7 @@ pub mod sim_env;
 pub mod stage1;
 pub mod stage2;
 pub mod wm_eval;
+pub mod wmqp;
 
 pub use error::TrainError;
 pub use profile::Profile;

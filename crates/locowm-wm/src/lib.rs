@@ -58,6 +58,8 @@ pub struct WorldModel {
     input_norm: Option<EmpiricalNormalizer>,
     input: Vec<f32>,
     ws: MlpWorkspace,
+    jac_ws: Option<locowm_nn::JacobianWorkspace>,
+    jac_rows_ws: Option<(usize, locowm_nn::JacobianWorkspace)>,
 }
 
 impl WorldModel {
@@ -80,6 +82,8 @@ impl WorldModel {
             obs_dim,
             input_norm: None,
             input: Vec::new(),
+            jac_ws: None,
+            jac_rows_ws: None,
             net,
         })
     }
@@ -105,6 +109,68 @@ impl WorldModel {
         self.fill_input(obs, base_action, batch);
         if let Some(n) = &mut self.input_norm {
             n.update(&self.input[..batch * self.net.input_dim()]);
+        }
+    }
+
+    /// One row's forecast `ẑ(o, a)` (`H·9`) and its Jacobian with respect to the action,
+    /// `∂ẑ/∂a` (`H·9 × action_dim`, row-major), by forward mode through the network (and the
+    /// input normaliser's per-column scale, when there is one). Allocation-free after the
+    /// first call.
+    ///
+    /// # Panics
+    /// On shapes that do not match the model.
+    pub fn forecast_jacobian(&mut self, obs: &[f32], action: &[f32], forecast: &mut [f32], jac: &mut [f32]) {
+        use crate::SubstatePredictor;
+        let (od, ad) = (self.obs_dim, self.action_dim());
+        self.fill_input(obs, action, 1);
+        if let Some(n) = &self.input_norm {
+            n.apply(&mut self.input);
+        }
+        let ws = self.jac_ws.get_or_insert_with(|| self.net.jacobian_workspace(ad));
+        self.net.input_jacobian(&self.input, od, ws, forecast, jac);
+        if let Some(n) = &self.input_norm {
+            for c in 0..ad {
+                let scale = 1.0 / (n.var[od + c].sqrt() + n.eps);
+                for r in 0..forecast.len() {
+                    jac[r * ad + c] *= scale;
+                }
+            }
+        }
+    }
+
+    /// [`WorldModel::forecast_jacobian`] for the forecast rows `rows` only, by reverse mode
+    /// (`rows.len() × action_dim`): WM-QP needs the 10 projected-gravity x/y rows of 45,
+    /// fewer adjoints than the 16 forward tangents. Allocation-free after the first call with
+    /// as many rows.
+    ///
+    /// # Panics
+    /// On shapes that do not match the model.
+    pub fn forecast_jacobian_rows(
+        &mut self,
+        obs: &[f32],
+        action: &[f32],
+        rows: &[usize],
+        forecast: &mut [f32],
+        jac: &mut [f32],
+    ) {
+        use crate::SubstatePredictor;
+        let (od, ad) = (self.obs_dim, self.action_dim());
+        self.fill_input(obs, action, 1);
+        if let Some(n) = &self.input_norm {
+            n.apply(&mut self.input);
+        }
+        if self.jac_rows_ws.as_ref().is_none_or(|(m, _)| *m < rows.len()) {
+            self.jac_rows_ws = Some((rows.len(), self.net.jacobian_workspace_rows(ad, rows.len())));
+        }
+        let (_, ws) = self.jac_rows_ws.as_mut().expect("set above");
+        self.net.input_jacobian_rows(&self.input, rows, od, ws, forecast, jac);
+        if let Some(n) = &self.input_norm {
+            for c in 0..ad {
+                let scale = 1.0 / (n.var[od + c].sqrt() + n.eps);
+                for r in 0..rows.len() {
+                    jac[r * ad + c] *= scale;
+                }
+            }
         }
     }
 
