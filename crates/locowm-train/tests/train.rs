@@ -615,3 +615,64 @@ fn e2e_smoke_trains_and_loads() {
         "{e}"
     );
 }
+
+/// Issue 21: `make_wmqp` on a Stage-1 checkpoint writes one verified unit that
+/// `load_controller` builds into WM-QP; a tampered `wmqp.toml` (re-hashed so that only its
+/// content is wrong) fails naming the file and the field; a missing one fails naming it.
+#[test]
+fn issue_21_wmqp_checkpoints_load_and_refuse_bad_settings() {
+    use locowm_adapter::checkpoint::{Manifest, Verify, WMQP_FILE, load_controller};
+    use locowm_nn::{Mlp, MlpConfig, SeedableRng};
+    let root = std::env::temp_dir().join(format!("locowm-wmqp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let stage1 = root.join("stage1");
+    std::fs::create_dir_all(&stage1).unwrap();
+    let mut rng = locowm_nn::Rng::seed_from_u64(1);
+    Mlp::new(&MlpConfig::new(&[262, 32, 16]), &mut rng)
+        .save(&stage1.join("actor.safetensors"))
+        .unwrap();
+    locowm_wm::WorldModel::init(262, 16, &[32], 5, 2)
+        .save(&stage1.join("world_model.safetensors"))
+        .unwrap();
+    Manifest::default()
+        .write(&stage1, &["actor.safetensors", "world_model.safetensors"])
+        .unwrap();
+    let model = locowm_sim::RobotModel::load(&locowm_sim::default_urdf()).unwrap();
+    let cfg_path = locowm_sim::workspace_root().0.join("configs/wmqp.toml");
+    let cfg = locowm_train::wmqp::WmQpConfig::from_toml_file(&cfg_path).unwrap();
+    let out = root.join("wmqp");
+    locowm_train::wmqp::make_wmqp(&stage1, &cfg, &model, &out).unwrap();
+    let mut c = load_controller(&out, Verify::Manifest).unwrap();
+    assert_eq!(c.label, "WM-QP");
+    let obs = vec![0.0f32; 262];
+    let mut a = vec![0.0f32; 16];
+    c.controller.act(&obs, 1, &mut a);
+    assert!(a.iter().all(|v| v.is_finite()));
+    assert_eq!(c.controller.counters()[0], ("qp_solved", 1));
+    // the frozen models are the Stage-1 files, byte for byte
+    for f in ["actor.safetensors", "world_model.safetensors"] {
+        assert_eq!(
+            std::fs::read(out.join(f)).unwrap(),
+            std::fs::read(stage1.join(f)).unwrap()
+        );
+    }
+    // the knee's joint limits in raw action units: (lower − q0) / 0.25
+    let text = std::fs::read_to_string(out.join(WMQP_FILE)).unwrap();
+    assert!(text.contains("-4.8908"), "{text}");
+    let bad = text.replace("lambda = 0.1", "lambda = nan");
+    assert_ne!(bad, text);
+    std::fs::write(out.join(WMQP_FILE), &bad).unwrap();
+    let mut m = Manifest::read(&out).unwrap();
+    m.write(&out, &["actor.safetensors", "world_model.safetensors", WMQP_FILE])
+        .unwrap();
+    let e = load_controller(&out, Verify::Manifest).unwrap_err().to_string();
+    assert!(e.contains("wmqp.toml") && e.contains("lambda"), "{e}");
+    std::fs::remove_file(out.join(WMQP_FILE)).unwrap();
+    let e = load_controller(&out, Verify::Manifest).unwrap_err().to_string();
+    assert!(e.contains("wmqp.toml") && e.contains("missing"), "{e}");
+    // rebuilding replaces the directory as one unit
+    locowm_train::wmqp::make_wmqp(&stage1, &cfg, &model, &out).unwrap();
+    assert!(load_controller(&out, Verify::Manifest).is_ok());
+    assert!(!root.join("wmqp.new").exists() && !root.join("wmqp.old").exists());
+    let _ = std::fs::remove_dir_all(&root);
+}
