@@ -155,6 +155,22 @@ pub struct EnvConfig {
     /// Spread initial episode counters uniformly over the episode (rsl_rl's "random
     /// initial episode length"), so resets do not happen in lockstep.
     pub random_initial_episode_length: bool,
+    /// What `track_gravity_exp` compares (docs/decisions.md, "Gravity tracking").
+    pub track_gravity: TrackGravity,
+}
+
+/// The gravity-tracking reward's comparison.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackGravity {
+    /// The paper's intent: the ideal (effective) gravity in the base frame should point
+    /// straight down the base's −z, i.e. its x/y vanish: the platform's normal aligns with the
+    /// effective gravity, leaning into the acceleration.
+    #[default]
+    Effective,
+    /// The authors' code: the body-frame gravity against the body-frame ideal gravity, both
+    /// rotated by the same base rotation, so the term barely depends on the tilt.
+    ReferenceCode,
 }
 
 impl Default for EnvConfig {
@@ -174,6 +190,7 @@ impl Default for EnvConfig {
             rewards: BTreeMap::new(),
             payload: None,
             random_initial_episode_length: true,
+            track_gravity: TrackGravity::Effective,
         }
     }
 }

@@ -1014,6 +1014,7 @@ impl Env {
             prev_action: self.prev_action,
             base_height_above_terrain: pose.translation.z - terrain,
             body_contact: *contacts,
+            track_gravity_reference_code: ctx.cfg.track_gravity == crate::config::TrackGravity::ReferenceCode,
         }
     }
 

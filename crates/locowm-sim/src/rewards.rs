@@ -30,6 +30,9 @@ pub struct RewardInputs {
     pub base_height_above_terrain: f32,
     /// Largest contact force on the base and on each hip, thigh and calf, N.
     pub body_contact: [f32; 13],
+    /// `track_gravity_exp` as the authors' code computes it (see
+    /// [`crate::config::TrackGravity`]).
+    pub track_gravity_reference_code: bool,
 }
 
 /// The reward terms locowm knows. Names are the TOML keys.
@@ -207,8 +210,16 @@ impl RewardTerm {
             Self::HipDeviationL2 => ((0..4).map(|l| r.joint_pos_rel[3 * l].powi(2)).sum(), 1e6),
             Self::JointDeviationL2 => (sq(&r.joint_pos_rel[..12]), 1e6),
             Self::TrackGravityExp => {
-                let dx = r.gravity_b[0] - r.ideal_gravity_b[0];
-                let dy = r.gravity_b[1] - r.ideal_gravity_b[1];
+                // effective: the ideal gravity's tilt in the base frame (0 when the platform's
+                // normal is along it); reference code: body gravity minus body ideal gravity
+                let (dx, dy) = if r.track_gravity_reference_code {
+                    (
+                        r.gravity_b[0] - r.ideal_gravity_b[0],
+                        r.gravity_b[1] - r.ideal_gravity_b[1],
+                    )
+                } else {
+                    (r.ideal_gravity_b[0], r.ideal_gravity_b[1])
+                };
                 ((-(dx * dx + dy * dy) / 0.25).exp(), 1e6)
             }
             Self::BaseAccL2 => {
@@ -242,6 +253,51 @@ mod tests {
         // upside down the tracking reward turns negative
         r.gravity_b = [0.0, 0.0, 1.0];
         assert_eq!(RewardTerm::TrackLinVelY.value(&r), -1.0);
+    }
+
+    /// Forward acceleration 2 m/s² (×1.5 → 3): the effective gravity points along
+    /// (−3, 0, −9.81)/n. A base pitched nose-down by θ* = atan(3/9.81) has that direction
+    /// along its −z: the paper's comparison scores it 1, a level base exp(−(3/n)²/0.25). The
+    /// authors' code scores both about the same (it compares two vectors rotated alike).
+    #[test]
+    fn gravity_tracking_leans_into_the_acceleration() {
+        let a = 3.0f32;
+        let n = (a * a + 9.81 * 9.81f32).sqrt();
+        let ideal_w = [-a / n, 0.0, -9.81 / n];
+        // base-frame coordinates of a world vector for a pitch θ about +y
+        let body = |th: f32, v: [f32; 3]| {
+            [
+                th.cos() * v[0] - th.sin() * v[2],
+                v[1],
+                th.sin() * v[0] + th.cos() * v[2],
+            ]
+        };
+        let at = |th: f32, code: bool| {
+            let r = RewardInputs {
+                gravity_b: body(th, [0.0, 0.0, -1.0]),
+                ideal_gravity_b: body(th, ideal_w),
+                track_gravity_reference_code: code,
+                ..upright()
+            };
+            RewardTerm::TrackGravityExp.value(&r)
+        };
+        let star = (a / 9.81f32).atan();
+        assert!(
+            (at(star, false) - 1.0).abs() < 1e-6,
+            "at the ideal tilt: {}",
+            at(star, false)
+        );
+        let level = (-(a / n).powi(2) / 0.25).exp();
+        assert!((at(0.0, false) - level).abs() < 1e-6);
+        assert!(at(-star, false) < level, "leaning the wrong way is worse than level");
+        // the reference code's comparison moves by under 5 % between level and the ideal tilt
+        assert!((at(0.0, true) - level).abs() < 1e-6);
+        assert!(
+            (at(star, true) / at(0.0, true) - 1.0).abs() < 0.05,
+            "{} {}",
+            at(star, true),
+            at(0.0, true)
+        );
     }
 
     #[test]
