@@ -211,7 +211,17 @@ mod tests {
     fn bad_arguments_are_errors() {
         let e = |a: &[&str]| crate::error_of(run, a);
         assert!(e(&[]).contains("--suite"));
-        assert!(e(&["--suite", "moon"]).contains("expected terrain, success or flat"));
+        assert!(e(&["--suite", "moon"]).contains("expected terrain, success, flat, accel or push"));
+        let push = |extra: &[&str]| {
+            let mut a = vec!["--suite", "push", "--controller", "x", "--out", "o"];
+            a.extend_from_slice(extra);
+            e(&a)
+        };
+        assert!(push(&["--push-forces", "100,oops"]).contains("--push-forces"));
+        let desc = push(&["--push-forces", "300,200"]);
+        assert!(desc.contains("push.forces_n") && desc.contains("ascending"), "{desc}");
+        assert!(push(&["--push-duration-s", "nan"]).contains("push.duration_s"));
+        assert!(push(&["--hold-s", "inf"]).contains("accel.hold_s"));
         assert!(e(&["--suite", "terrain"]).contains("--controller"));
         let zero = ["--suite", "terrain", "--controller", "x", "--trials", "0", "--out", "o"];
         assert!(e(&zero).contains("--trials must be 1..=256"));
