@@ -52,7 +52,7 @@ commands:
                       with config, git revision, CSV and MCAP logs, the learning curve (PNG,
                       SVG), checkpoint/ and best/ each swapped in whole with a sha256 manifest
   train-stage2 --variant locowm|react|recon [--stage1 <dir>] [--config configs/stage2-<profile>.toml]
-             [--out runs/<name>] [--resume] [--iterations N]
+             [--out runs/<name>] [--resume] [--iterations N] [--seed S]
                       Stage 2: a zero-initialised residual adapter on the frozen Stage-1 base
                       policy (and world model, zeros, or Recon model), PPO on the transport task;
                       the same run directory, logs and checkpoints as Stage 1

@@ -95,7 +95,7 @@ pub(crate) fn curve(args: &[String]) -> Result<()> {
 pub(crate) const STAGE2_QUICK: &str = "configs/stage2-quick.toml";
 
 /// `cargo xtask train-stage2 --variant locowm|react|recon [--stage1 DIR] [--config FILE]
-/// [--out DIR] [--resume] [--iterations N]`: a residual adapter on a frozen Stage-1
+/// [--out DIR] [--resume] [--iterations N] [--seed S]`: a residual adapter on a frozen Stage-1
 /// checkpoint, through `locowm_train::stage2::train_stage2`.
 pub(crate) fn stage2(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
@@ -113,15 +113,17 @@ pub(crate) fn stage2(args: &[String]) -> Result<()> {
     let out = flags.value("--out")?.map(PathBuf::from);
     let resume = flags.switch("--resume");
     let iterations: Option<u64> = flags.parsed("--iterations")?;
+    let seed: Option<u64> = flags.parsed("--seed")?;
     flags.finish()?;
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("stage2-{}", variant.name())));
-    train_variant(
+    train_variant_with(
         variant,
         &crate::paths::resolve(&stage1)?,
         &crate::paths::resolve(&config)?,
         &out,
         resume,
         iterations,
+        seed,
     )?;
     Ok(())
 }
@@ -136,10 +138,27 @@ pub(crate) fn train_variant(
     resume: bool,
     iterations: Option<u64>,
 ) -> Result<PathBuf> {
+    train_variant_with(variant, stage1, config, out, resume, iterations, None)
+}
+
+/// [`train_variant`] with the profile's `[run] seed` replaced when `seed` is given (recorded in
+/// run.json like any profile value, so a resume with another seed is refused).
+pub(crate) fn train_variant_with(
+    variant: locowm_adapter::checkpoint::Variant,
+    stage1: &std::path::Path,
+    config: &std::path::Path,
+    out: &std::path::Path,
+    resume: bool,
+    iterations: Option<u64>,
+    seed: Option<u64>,
+) -> Result<PathBuf> {
     use locowm_train::stage2::{Stage2Options, Stage2Profile, Stage2Section, train_stage2};
     let mut profile = Stage2Profile::from_toml_file(config)?;
     if let Some(n) = iterations {
         profile.run.iterations = n;
+    }
+    if let Some(s) = seed {
+        profile.run.seed = s;
     }
     profile.stage2 = Some(Stage2Section {
         variant,
