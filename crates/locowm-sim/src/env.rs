@@ -17,6 +17,7 @@ use crate::world::{Actuation, Ground, PhysicalVariation, PhysicsConfig, RobotMod
 
 type EnvRng = rand_pcg::Pcg64Mcg;
 
+use locowm_spec::obs::{self as spec_obs, PolicyObs, Readings};
 pub use locowm_spec::{
     ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, HISTORY, POLICY_OBS, SCAN_POINTS, SUBSTATE as WM_TARGET,
 };
@@ -64,32 +65,6 @@ fn sanitize(x: f32, clip: f32) -> f32 {
 
 fn rotate_inv(q: Rotation, v: Vector) -> [f32; 3] {
     (q.inverse() * v).to_array()
-}
-
-/// Pushes one frame of a term into its (policy, critic) histories: sanitised, then uniform
-/// noise for the policy copy only, then scaled. At most 16 values.
-fn push_noisy(
-    h: &mut (History, History),
-    values: &[f32],
-    (noise, clip, scale): (f32, f32, f32),
-    noisy: bool,
-    rng: &mut EnvRng,
-    fresh: bool,
-) {
-    let (mut clean, mut with_noise) = ([0.0f32; 16], [0.0f32; 16]);
-    for (k, &x) in values.iter().enumerate() {
-        let c = sanitize(x, clip);
-        let e = if noisy && noise > 0.0 {
-            rng.random_range(-noise..noise)
-        } else {
-            0.0
-        };
-        clean[k] = c * scale;
-        with_noise[k] = (c + e) * scale;
-    }
-    let n = values.len();
-    h.0.push(&with_noise[..n], fresh);
-    h.1.push(&clean[..n], fresh);
 }
 
 /// Terrain shared by every environment.
@@ -186,11 +161,12 @@ struct Env {
     torques: [f32; 16],
     term_sums: [f32; RewardTerm::ALL.len()],
     // observation histories: policy (noisy) and critic (clean)
-    h_cmd: History,
-    h_ang: (History, History),
-    h_grav: (History, History),
-    h_jpos: (History, History),
-    h_jvel: (History, History),
+    /// The policy observation (with training noise) and its clean copy, the critic's first
+    /// [`POLICY_OBS`] values: locowm-spec's one definition of the layout.
+    pobs: PolicyObs,
+    cobs: PolicyObs,
+    /// The readings the last observation was built from.
+    readings: Readings,
     h_acc: History,
     h_ideal: History,
     obs: Vec<f32>,
@@ -355,11 +331,9 @@ impl Go2wVecEnv {
                     joint_acc: [0.0; 16],
                     torques: [0.0; 16],
                     term_sums: [0.0; RewardTerm::ALL.len()],
-                    h_cmd: History::new(3),
-                    h_ang: (History::new(3), History::new(3)),
-                    h_grav: (History::new(3), History::new(3)),
-                    h_jpos: (History::new(16), History::new(16)),
-                    h_jvel: (History::new(16), History::new(16)),
+                    pobs: PolicyObs::default(),
+                    cobs: PolicyObs::default(),
+                    readings: Readings::default(),
                     h_acc: History::new(3),
                     h_ideal: History::new(3),
                     obs: vec![0.0; POLICY_OBS],
@@ -597,6 +571,12 @@ impl Go2wVecEnv {
             linear_acceleration: e.lin_acc_w.to_array(),
             linear_velocity_body: vb,
         }
+    }
+
+    /// The readings environment `i`'s last policy observation was built from (before the
+    /// sanitiser, noise and scales): what a robot's sensors would report.
+    pub fn readings(&self, i: usize) -> Readings {
+        self.envs[i].readings
     }
 
     /// The 1 Hz-filtered world-frame horizontal base acceleration of environment `i` that its
@@ -1047,41 +1027,34 @@ impl Env {
             self.ideal_acc[0] = a * self.lin_acc_w.x + (1.0 - a) * self.ideal_acc[0];
             self.ideal_acc[1] = a * self.lin_acc_w.y + (1.0 - a) * self.ideal_acc[1];
         }
-        let noise = ctx.cfg.randomization.observation_noise;
+        let noisy = ctx.cfg.randomization.observation_noise;
         let rng = &mut self.rng;
-        let ang = rotate_inv(rot, w);
-        let grav = rotate_inv(rot, Vector::new(0.0, 0.0, -1.0));
-        let cmd: [f32; 3] = std::array::from_fn(|k| sanitize(self.command[k], 10.0));
-        self.h_cmd.push(&cmd, fresh);
-        let rel: [f32; 16] = std::array::from_fn(|k| if k < 12 { q[k] - q0[k] } else { 0.0 });
-        // (noise ±, sanitiser clip, scale) per term (reference §3.1); noise before scaling
-        push_noisy(&mut self.h_ang, &ang, (0.2, 100.0, 0.25), noise, rng, fresh);
-        push_noisy(&mut self.h_grav, &grav, (0.05, 1.0, 1.0), noise, rng, fresh);
-        push_noisy(&mut self.h_jpos, &rel, (0.01, 10.0, 1.0), noise, rng, fresh);
-        push_noisy(&mut self.h_jvel, &qd, (1.5, 1000.0, 0.05), noise, rng, fresh);
-        let last: [f32; 16] = std::array::from_fn(|k| sanitize(self.action[k], 100.0));
-
-        let mut at = 0;
+        let readings = Readings {
+            command: self.command,
+            ang_vel: rotate_inv(rot, w),
+            gravity: rotate_inv(rot, Vector::new(0.0, 0.0, -1.0)),
+            joint_pos_rel: spec_obs::joint_pos_rel(&q, &q0),
+            joint_vel: qd,
+            last_action: self.action,
+        };
+        // noise before scaling (reference §3.1), drawn term by term in layout order
+        let mut draw = |amp: f32| {
+            if noisy && amp > 0.0 {
+                rng.random_range(-amp..amp)
+            } else {
+                0.0
+            }
+        };
+        self.readings = readings;
+        self.pobs.push(&readings, fresh, Some(&mut draw));
+        self.cobs.push(&readings, fresh, None);
+        self.obs.copy_from_slice(self.pobs.as_slice());
+        self.critic[..POLICY_OBS].copy_from_slice(self.cobs.as_slice());
+        let mut at = POLICY_OBS;
         let put = |dst: &mut Vec<f32>, src: &[f32], at: &mut usize| {
             dst[*at..*at + src.len()].copy_from_slice(src);
             *at += src.len();
         };
-        put(&mut self.obs, &self.h_cmd.data, &mut at);
-        put(&mut self.obs, &self.h_ang.0.data, &mut at);
-        put(&mut self.obs, &self.h_grav.0.data, &mut at);
-        put(&mut self.obs, &self.h_jpos.0.data, &mut at);
-        put(&mut self.obs, &self.h_jvel.0.data, &mut at);
-        put(&mut self.obs, &last, &mut at);
-        debug_assert_eq!(at, POLICY_OBS);
-        debug_assert_eq!(locowm_spec::obs::LAST_ACTION + ACTIONS, POLICY_OBS);
-
-        let mut at = 0;
-        put(&mut self.critic, &self.h_cmd.data, &mut at);
-        put(&mut self.critic, &self.h_ang.1.data, &mut at);
-        put(&mut self.critic, &self.h_grav.1.data, &mut at);
-        put(&mut self.critic, &self.h_jpos.1.data, &mut at);
-        put(&mut self.critic, &self.h_jvel.1.data, &mut at);
-        put(&mut self.critic, &last, &mut at);
         let lin = rotate_inv(rot, v);
         let lin: [f32; 3] = std::array::from_fn(|k| sanitize(lin[k], 100.0) * 2.0);
         put(&mut self.critic, &lin, &mut at);
@@ -1116,6 +1089,7 @@ impl Env {
 
         // world-model target: ω_b × 0.25, a_w × 0.25, g_b
         let acc_w = self.lin_acc_w;
+        let (ang, grav) = (readings.ang_vel, readings.gravity);
         self.wm_target = [
             sanitize(ang[0], 100.0) * 0.25,
             sanitize(ang[1], 100.0) * 0.25,

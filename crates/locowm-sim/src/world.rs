@@ -25,11 +25,7 @@ pub struct Actuation {
 
 impl Default for Actuation {
     fn default() -> Self {
-        let mut q0 = [0.0f32; 16];
-        for leg in 0..4 {
-            q0[3 * leg + 1] = 0.8;
-            q0[3 * leg + 2] = -1.5;
-        }
+        let q0 = locowm_spec::DEFAULT_POSE;
         Self {
             leg_kp: 50.0,
             leg_kd: 1.0,

@@ -70,7 +70,148 @@ pub mod obs {
     pub const fn frame(term: usize, dim: usize, f: usize) -> usize {
         term + f * dim
     }
+
+    /// How one term's raw reading becomes observation values (reference §3.1): the sanitiser's
+    /// clip, then (in training only) uniform noise of this amplitude, then the scale.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct Term {
+        /// Uniform noise amplitude, training only.
+        pub noise: f32,
+        /// Sanitiser clip.
+        pub clip: f32,
+        /// Scale applied last.
+        pub scale: f32,
+    }
+
+    /// The velocity command's clip (no noise, no scale).
+    pub const COMMAND_CLIP: f32 = 10.0;
+    /// Base angular velocity, body frame, rad/s.
+    pub const ANG_VEL_TERM: Term = Term {
+        noise: 0.2,
+        clip: 100.0,
+        scale: 0.25,
+    };
+    /// Projected gravity, body frame, unit vector.
+    pub const GRAVITY_TERM: Term = Term {
+        noise: 0.05,
+        clip: 1.0,
+        scale: 1.0,
+    };
+    /// Joint positions relative to the default pose, rad (wheels: 0).
+    pub const JOINT_POS_TERM: Term = Term {
+        noise: 0.01,
+        clip: 10.0,
+        scale: 1.0,
+    };
+    /// Joint velocities, rad/s.
+    pub const JOINT_VEL_TERM: Term = Term {
+        noise: 1.5,
+        clip: 1000.0,
+        scale: 0.05,
+    };
+    /// The last raw action's clip.
+    pub const LAST_ACTION_CLIP: f32 = 100.0;
+
+    /// NaN → 0, then clamp to ±`clip` (the sanitiser every observation value goes through).
+    #[inline]
+    pub fn sanitize(x: f32, clip: f32) -> f32 {
+        if x.is_nan() { 0.0 } else { x.clamp(-clip, clip) }
+    }
+
+    /// One control tick's readings, as the policy observation takes them.
+    #[derive(Clone, Copy, Debug, Default, PartialEq)]
+    pub struct Readings {
+        /// Velocity command (vx, vy, ωz).
+        pub command: [f32; 3],
+        /// Base angular velocity, body frame, rad/s.
+        pub ang_vel: [f32; 3],
+        /// Projected gravity, body frame (unit vector).
+        pub gravity: [f32; 3],
+        /// Joint positions relative to the default pose ([`joint_pos_rel`]).
+        pub joint_pos_rel: [f32; ACTIONS],
+        /// Joint velocities, rad/s.
+        pub joint_vel: [f32; ACTIONS],
+        /// The last raw action sent.
+        pub last_action: [f32; ACTIONS],
+    }
+
+    /// Joint positions relative to the default pose `q0`; the wheels' angles are not observed
+    /// (0).
+    pub fn joint_pos_rel(q: &[f32; ACTIONS], q0: &[f32; ACTIONS]) -> [f32; ACTIONS] {
+        std::array::from_fn(|k| if k < 12 { q[k] - q0[k] } else { 0.0 })
+    }
+
+    /// The policy observation kept in its layout: each term's [`HISTORY`] frames (oldest
+    /// first) and the last action. The one definition of how readings become the observation,
+    /// used by the simulator and by deployment.
+    #[derive(Clone, Debug, PartialEq)]
+    pub struct PolicyObs {
+        data: [f32; super::POLICY_OBS],
+    }
+
+    impl Default for PolicyObs {
+        fn default() -> Self {
+            Self {
+                data: [0.0; super::POLICY_OBS],
+            }
+        }
+    }
+
+    impl PolicyObs {
+        /// The observation.
+        pub fn as_slice(&self) -> &[f32] {
+            &self.data
+        }
+
+        /// Pushes one tick's frame: every history shifts by one frame (or, when `fresh`, every
+        /// frame becomes this one, as at an episode's start). `noise(amplitude)` draws each
+        /// value's training noise, term by term and component by component in layout order;
+        /// `None` adds none.
+        pub fn push(&mut self, r: &Readings, fresh: bool, mut noise: Option<&mut dyn FnMut(f32) -> f32>) {
+            let cmd: [f32; 3] = std::array::from_fn(|k| sanitize(r.command[k], COMMAND_CLIP));
+            self.push_term(COMMAND, &cmd, fresh);
+            let mut term = |values: &[f32], t: Term, out: &mut [f32; ACTIONS]| {
+                for (k, &x) in values.iter().enumerate() {
+                    let c = sanitize(x, t.clip);
+                    out[k] = match noise.as_mut() {
+                        Some(draw) => (c + draw(t.noise)) * t.scale,
+                        None => c * t.scale,
+                    };
+                }
+            };
+            let mut buf = [[0.0f32; ACTIONS]; 4];
+            term(&r.ang_vel, ANG_VEL_TERM, &mut buf[0]);
+            term(&r.gravity, GRAVITY_TERM, &mut buf[1]);
+            term(&r.joint_pos_rel, JOINT_POS_TERM, &mut buf[2]);
+            term(&r.joint_vel, JOINT_VEL_TERM, &mut buf[3]);
+            self.push_term(ANG_VEL, &buf[0][..3], fresh);
+            self.push_term(GRAVITY, &buf[1][..3], fresh);
+            self.push_term(JOINT_POS, &buf[2], fresh);
+            self.push_term(JOINT_VEL, &buf[3], fresh);
+            for k in 0..ACTIONS {
+                self.data[LAST_ACTION + k] = sanitize(r.last_action[k], LAST_ACTION_CLIP);
+            }
+        }
+
+        fn push_term(&mut self, at: usize, frame: &[f32], fresh: bool) {
+            let dim = frame.len();
+            let region = &mut self.data[at..at + dim * HISTORY];
+            if fresh {
+                for chunk in region.chunks_exact_mut(dim) {
+                    chunk.copy_from_slice(frame);
+                }
+            } else {
+                region.copy_within(dim.., 0);
+                region[(HISTORY - 1) * dim..].copy_from_slice(frame);
+            }
+        }
+    }
 }
+
+/// The default joint pose q0 in [`JOINTS`] order (hip 0, thigh 0.8, calf −1.5; wheels 0).
+pub const DEFAULT_POSE: [f32; ACTIONS] = [
+    0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.0, 0.0, 0.0,
+];
 
 /// The 16 actuated joints in the order used by actions, joint observations and torques:
 /// the 12 leg joints leg-major (FR, FL, RR, RL; hip, thigh, calf), then the 4 wheels in the
