@@ -5,13 +5,18 @@
 //! observation builder from raw sensor frames ([`ObsBuilder`]) on locowm-spec's one
 //! definition of the layout. It depends on locowm-nn and locowm-spec (the layering allows
 //! locowm-wm and locowm-adapter for the composed controller) — never on the simulator, PPO or
-//! evaluation. The action path, the watchdog, the flight recorder and the composed runtime
-//! are not here yet (issue 20).
+//! evaluation. [`Runtime`] runs any committed controller tick by tick with the simulator's
+//! action path (locowm-spec's `ActionPath`), clamps to the joint and wheel-speed limits, and a
+//! watchdog ([`Fault`]). The flight recorder, sim-in-the-loop and the latency bench are not
+//! here yet (issue 20).
 #![warn(missing_docs)]
 
 use std::path::Path;
 
 use locowm_nn::{Mlp, MlpWorkspace, NnError};
+
+pub mod runtime;
+pub use runtime::{Fault, Runtime, RuntimeConfig, TickOutput};
 
 /// A frozen actor network evaluated one observation at a time.
 #[derive(Clone, Debug)]
@@ -95,6 +100,11 @@ impl ObsBuilder {
     /// Records the raw action sent this tick (the next observation's last-action term).
     pub fn set_last_action(&mut self, a: &[f32; 16]) {
         self.last_action = *a;
+    }
+
+    /// The observation after the last push.
+    pub fn observation(&self) -> &[f32] {
+        self.obs.as_slice()
     }
 
     /// Pushes one frame and returns the observation. Allocation-free.

@@ -28,10 +28,9 @@ const THRESHOLDS: [(f32, f32); 3] = [(0.8, 0.5), (0.8, 0.5), (0.6, 0.3)];
 impl CommandSampler {
     /// The sampler for a task.
     pub fn for_task(task: Task) -> Self {
-        let q = std::f32::consts::FRAC_PI_4;
         match task {
             Task::Locomotion => Self {
-                ranges: [[-1.5, 1.5], [-0.5, 0.5], [-q, q]],
+                ranges: locowm_spec::COMMAND_RANGE_LOCOMOTION,
                 curriculum: [true; 3],
                 level: [0.1; 3],
                 prev_level: [0.1; 3],
@@ -39,7 +38,7 @@ impl CommandSampler {
                 resample_s: [10.0, 10.0],
             },
             Task::Transport => Self {
-                ranges: [[-1.0, 1.0], [0.0, 0.0], [-q, q]],
+                ranges: locowm_spec::COMMAND_RANGE_TRANSPORT,
                 curriculum: [true, false, true],
                 level: [0.1, 1.0, 0.1],
                 prev_level: [0.1, 1.0, 0.1],

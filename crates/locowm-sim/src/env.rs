@@ -21,16 +21,13 @@ use locowm_spec::obs::{self as spec_obs, PolicyObs, Readings};
 pub use locowm_spec::{
     ACTIONS, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, HISTORY, POLICY_OBS, SCAN_POINTS, SUBSTATE as WM_TARGET,
 };
-use locowm_spec::{LEG_ACTION_SCALE, LEG_FILTER_HZ, WHEEL_ACTION_SCALE, WHEEL_FILTER_HZ};
+use locowm_spec::{LEG_FILTER_HZ, WHEEL_FILTER_HZ};
 
 const IDEAL_GRAVITY_HZ: f32 = 1.0;
 pub use locowm_spec::{IDEAL_GRAVITY_DEAD_BAND, IDEAL_GRAVITY_GAIN};
 const G: f32 = 9.81;
 
-/// First-order low-pass coefficient at control rate `1/dt` for cut-off `hz`.
-pub fn lowpass_alpha(hz: f32, dt: f32) -> f32 {
-    1.0 - (-std::f32::consts::TAU * hz * dt).exp()
-}
+pub use locowm_spec::lowpass_alpha;
 
 /// A frame-history buffer: `HISTORY` frames of `dim` values, oldest first.
 #[derive(Clone, Debug)]
@@ -140,7 +137,7 @@ struct Env {
     origin: Origin,
     step: u32,
     episode_steps: u32,
-    filtered: [f32; 16],
+    filtered: locowm_spec::ActionPath,
     action: [f32; 16],
     prev_action: [f32; 16],
     delay: usize,
@@ -311,7 +308,7 @@ impl Go2wVecEnv {
                     origin,
                     step: 0,
                     episode_steps: cfg.episode_steps(),
-                    filtered: [0.0; 16],
+                    filtered: locowm_spec::ActionPath::default(),
                     action: [0.0; 16],
                     prev_action: [0.0; 16],
                     delay: 0,
@@ -748,7 +745,7 @@ impl Env {
             }
             _ => self.world.reset_payload(),
         }
-        self.filtered = [0.0; 16];
+        self.filtered = locowm_spec::ActionPath::default();
         self.action = [0.0; 16];
         self.prev_action = [0.0; 16];
         let mut initial = act.q0;
@@ -780,17 +777,9 @@ impl Env {
         self.prev_action = self.action;
         for k in 0..16 {
             self.action[k] = if raw[k].is_finite() { raw[k] } else { 0.0 };
-            let a = if k < 12 { ctx.alpha_leg } else { ctx.alpha_wheel };
-            self.filtered[k] = a * self.action[k] + (1.0 - a) * self.filtered[k];
         }
-        let q0 = Actuation::default().q0;
-        let mut targets = [0.0f32; 16];
-        for k in 0..12 {
-            targets[k] = q0[k] + LEG_ACTION_SCALE * self.filtered[k];
-        }
-        for k in 12..16 {
-            targets[k] = WHEEL_ACTION_SCALE * self.filtered[k];
-        }
+        // locowm-spec's action path, the one deployment runs
+        let targets = self.filtered.step(&self.action, ctx.alpha_leg, ctx.alpha_wheel);
         // 2. Physics substeps through the delay line.
         let (force_b, torque_b) = self.wrench;
         let mut v_before = Vector::ZERO;

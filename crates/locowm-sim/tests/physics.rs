@@ -254,3 +254,28 @@ fn issue_22_the_robot_stands_on_a_bridge_block() {
     let mg = w.mass() * 9.81;
     assert!((fz - mg).abs() < 0.02 * mg, "the block carries {fz} of m·g {mg}");
 }
+
+/// locowm-spec's joint limits (what deployment clamps to) are the URDF's.
+#[test]
+fn spec_joint_limits_are_the_urdfs() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    for (k, name) in locowm_sim::JOINTS.iter().enumerate() {
+        let j = model.robot.joints.iter().find(|j| &j.name == name).unwrap();
+        if k < 12 {
+            assert!(
+                (j.limit.lower as f32 - locowm_sim::spec::LEG_LOWER[k]).abs() < 1e-6,
+                "{name} lower"
+            );
+            assert!(
+                (j.limit.upper as f32 - locowm_sim::spec::LEG_UPPER[k]).abs() < 1e-6,
+                "{name} upper"
+            );
+        } else {
+            assert_eq!(
+                j.limit.velocity as f32,
+                locowm_sim::spec::WHEEL_SPEED_LIMIT,
+                "{name} velocity"
+            );
+        }
+    }
+}

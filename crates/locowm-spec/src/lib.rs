@@ -208,6 +208,77 @@ pub mod obs {
     }
 }
 
+/// Full command ranges `[min, max]` of (vx m/s, vy m/s, ωz rad/s) in Stage-1 (locomotion)
+/// training (reference §8.5).
+pub const COMMAND_RANGE_LOCOMOTION: [[f32; 2]; 3] = [
+    [-1.5, 1.5],
+    [-0.5, 0.5],
+    [-std::f32::consts::FRAC_PI_4, std::f32::consts::FRAC_PI_4],
+];
+/// Full command ranges in transport (Stage-2) training (reference §8.3).
+pub const COMMAND_RANGE_TRANSPORT: [[f32; 2]; 3] = [
+    [-1.0, 1.0],
+    [0.0, 0.0],
+    [-std::f32::consts::FRAC_PI_4, std::f32::consts::FRAC_PI_4],
+];
+
+/// Leg joint position limits, rad, in [`JOINTS`] order (`assets/go2w.urdf`; locowm-sim's tests
+/// check them against the URDF it loads).
+pub const LEG_LOWER: [f32; 12] = [
+    -1.0472,
+    -1.570_796_3,
+    -2.7227,
+    -1.0472,
+    -1.570_796_3,
+    -2.7227,
+    -1.0472,
+    -0.5236,
+    -2.7227,
+    -1.0472,
+    -0.5236,
+    -2.7227,
+];
+/// Upper leg joint limits, rad.
+pub const LEG_UPPER: [f32; 12] = [
+    1.0472, 3.4907, -0.83776, 1.0472, 3.4907, -0.83776, 1.0472, 4.5379, -0.83776, 1.0472, 4.5379, -0.83776,
+];
+/// Wheel speed limit, rad/s (the URDF's velocity limit).
+pub const WHEEL_SPEED_LIMIT: f32 = 30.1;
+
+/// The action path from raw actions to joint targets (reference §0): a first-order low-pass
+/// per joint (coefficients from [`LEG_FILTER_HZ`] / [`WHEEL_FILTER_HZ`] at the control rate),
+/// then leg position targets `q0 + 0.25·ã` and wheel velocity targets `10·ã`. A non-finite
+/// raw action counts as 0. Used by the simulator and by deployment.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ActionPath {
+    /// The filtered actions.
+    pub filtered: [f32; ACTIONS],
+}
+
+impl ActionPath {
+    /// Filters `raw` (α per joint: `alpha_leg` for the legs, `alpha_wheel` for the wheels) and
+    /// returns the targets: 12 leg positions (rad) then 4 wheel velocities (rad/s).
+    pub fn step(&mut self, raw: &[f32; ACTIONS], alpha_leg: f32, alpha_wheel: f32) -> [f32; ACTIONS] {
+        let mut targets = [0.0f32; ACTIONS];
+        for k in 0..ACTIONS {
+            let a = if raw[k].is_finite() { raw[k] } else { 0.0 };
+            let alpha = if k < 12 { alpha_leg } else { alpha_wheel };
+            self.filtered[k] = alpha * a + (1.0 - alpha) * self.filtered[k];
+            targets[k] = if k < 12 {
+                DEFAULT_POSE[k] + LEG_ACTION_SCALE * self.filtered[k]
+            } else {
+                WHEEL_ACTION_SCALE * self.filtered[k]
+            };
+        }
+        targets
+    }
+}
+
+/// First-order low-pass coefficient at control period `dt` for cut-off `hz`.
+pub fn lowpass_alpha(hz: f32, dt: f32) -> f32 {
+    1.0 - (-std::f32::consts::TAU * hz * dt).exp()
+}
+
 /// The default joint pose q0 in [`JOINTS`] order (hip 0, thigh 0.8, calf −1.5; wheels 0).
 pub const DEFAULT_POSE: [f32; ACTIONS] = [
     0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.0, 0.0, 0.0,
