@@ -223,7 +223,8 @@ pub const COMMAND_RANGE_TRANSPORT: [[f32; 2]; 3] = [
 ];
 
 /// Leg joint position limits, rad, in [`JOINTS`] order (`assets/go2w.urdf`; locowm-sim's tests
-/// check them against the URDF it loads).
+/// check them against the URDF it loads). The URDF's own digits, not π/3 or π/2.
+#[allow(clippy::approx_constant)]
 pub const LEG_LOWER: [f32; 12] = [
     -1.0472,
     -1.570_796_3,
@@ -239,6 +240,7 @@ pub const LEG_LOWER: [f32; 12] = [
     -2.7227,
 ];
 /// Upper leg joint limits, rad.
+#[allow(clippy::approx_constant)]
 pub const LEG_UPPER: [f32; 12] = [
     1.0472, 3.4907, -0.83776, 1.0472, 3.4907, -0.83776, 1.0472, 4.5379, -0.83776, 1.0472, 4.5379, -0.83776,
 ];
