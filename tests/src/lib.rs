@@ -45,7 +45,14 @@ pub mod layering {
         ),
         (
             "locowm-eval",
-            &["locowm-sim", "locowm-adapter", "locowm-wm", "locowm-nn", "locowm-spec"],
+            &[
+                "locowm-sim",
+                "locowm-adapter",
+                "locowm-wm",
+                "locowm-nn",
+                "locowm-spec",
+                "locowm-deploy",
+            ],
             &["faer"],
         ),
         (

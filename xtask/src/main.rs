@@ -9,6 +9,7 @@
 mod bench;
 mod check;
 mod ci;
+mod deploy;
 mod eval;
 mod paths;
 mod progress;
@@ -74,6 +75,10 @@ commands:
                       steps and a triangle wave) or push recovery (directions x forces), for
                       each controller; writes metrics.json, metrics.csv, table.md, a LaTeX
                       booktabs table.tex, and for accel/push the figures (PNG and SVG)
+  deploy-sim --controller <dir> [--scenario FILE] [--ticks N]
+                      the deploy runtime (observation from raw sensor frames, the action
+                      path, the watchdog) against the simulator at 50 Hz; a scenario TOML
+                      gives terrain, seconds, seed, payload and the command profile
   make-wmqp [--stage1 assets/checkpoints/stage1] [--config configs/wmqp.toml] [--out assets/checkpoints/wmqp]
                       the WM-QP baseline's checkpoint: the Stage-1 actor and world model
                       (copied, sha256 in the manifest) and wmqp.toml (the profile's QP
@@ -125,6 +130,7 @@ fn run() -> Result<()> {
         "train-stage1" => train::run(rest),
         "eval" => eval::run(rest),
         "make-wmqp" => wmqp::run(rest),
+        "deploy-sim" => deploy::run(rest),
         "reproduce-tables" => reproduce::run(rest),
         "train-wm" => train_wm::run(rest),
         "eval-wm" => wm_eval::run(rest),

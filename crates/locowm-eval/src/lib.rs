@@ -6,6 +6,7 @@
 //!   success track, for any [`locowm_adapter::Controller`].
 //! - [`accel`]: acceleration compensation (step and triangle speed profiles, tilt against the
 //!   ideal tilt), and [`push`]: push recovery over a direction × force grid.
+//! - [`deploy_sim`]: the deploy runtime against the simulator, raw sensor frames only.
 //! - [`figures`]: the suites' figures in plotters (PNG and SVG) with a bundled font.
 //! - [`report`]: aggregation and the tables (Markdown, LaTeX booktabs like the paper's
 //!   Table 1, CSV; JSON through serde).
@@ -18,6 +19,7 @@
 
 pub use locowm_adapter::checkpoint;
 pub mod accel;
+pub mod deploy_sim;
 pub mod figures;
 pub mod metrics;
 pub mod protocol;

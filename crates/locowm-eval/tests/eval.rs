@@ -496,3 +496,55 @@ fn tempdir(name: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// Issue 20: the same episode driven by a controller on the simulator's observation (as the
+/// evaluation protocols do) and by the deploy runtime on raw sensor frames (sim in the loop)
+/// gives identical actions, tick for tick, through episode ends. Observation noise is off: the
+/// runtime sees clean sensors.
+#[test]
+fn issue_20_deploy_sim_acts_as_the_eval_controller() {
+    use locowm_adapter::MlpController;
+    use locowm_eval::deploy_sim::{SimRobot, run_deploy_sim};
+    use locowm_sim::{EnvConfig, Go2wVecEnv, Randomization, TerrainChoice};
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let cfg = EnvConfig {
+        terrain: TerrainChoice::Rough,
+        randomization: Randomization {
+            observation_noise: false,
+            ..Randomization::eval()
+        },
+        episode_s: 3.0,
+        random_initial_episode_length: false,
+        ..EnvConfig::default()
+    };
+    let net = Mlp::new(&MlpConfig::new(&[262, 64, 16]), &mut Rng::seed_from_u64(4));
+    let ticks = 400;
+    // the evaluation's way
+    let mut env = Go2wVecEnv::new(cfg.clone(), model.clone(), 1);
+    env.reset(21);
+    let mut ctl = MlpController::new(net.clone());
+    let mut direct = Vec::new();
+    let mut a = vec![0.0f32; 16];
+    for _ in 0..ticks {
+        ctl.act(env.observations().0, 1, &mut a);
+        direct.push(<[f32; 16]>::try_from(&a[..]).unwrap());
+        env.step(&a);
+    }
+    // the deploy runtime's way
+    let mut env = Go2wVecEnv::new(cfg, model, 1);
+    env.reset(21);
+    let mut rt = locowm_deploy::Runtime::new(
+        Box::new(MlpController::new(net)),
+        "mlp".into(),
+        locowm_deploy::RuntimeConfig::default(),
+    );
+    let report = run_deploy_sim(&mut rt, &mut SimRobot::new(env), ticks);
+    assert_eq!(report.faults, vec![]);
+    assert!(report.episodes >= 2, "3 s episodes: {} ended", report.episodes);
+    for (t, (x, y)) in direct.iter().zip(&report.actions).enumerate() {
+        assert!(
+            x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
+            "tick {t}: {x:?} vs {y:?}"
+        );
+    }
+}

@@ -1,0 +1,57 @@
+//! `cargo xtask deploy-sim --controller <dir> [--scenario FILE] [--ticks N]`: the deploy
+//! runtime (`locowm_deploy::Runtime`) against the simulator at 50 Hz, raw sensor frames only
+//! (`locowm_eval::deploy_sim`).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use locowm_eval::deploy_sim::{DeployScenario, SimRobot, run_deploy_sim};
+use locowm_sim::{RobotModel, default_urdf};
+
+use crate::Flags;
+
+pub(crate) fn run(args: &[String]) -> Result<()> {
+    let mut flags = Flags::new(args);
+    let controller = PathBuf::from(
+        flags
+            .value("--controller")?
+            .context("--controller <checkpoint dir> is required")?,
+    );
+    let scenario = flags.value("--scenario")?.map(PathBuf::from);
+    let ticks: Option<usize> = flags.parsed("--ticks")?;
+    flags.finish()?;
+    let sc = match &scenario {
+        Some(p) => DeployScenario::load(&crate::paths::resolve(p)?).map_err(anyhow::Error::msg)?,
+        None => DeployScenario::default(),
+    };
+    let ticks = ticks.unwrap_or((sc.seconds / 0.02).round() as usize);
+    if ticks == 0 || ticks > 1_000_000 {
+        bail!("--ticks must be 1..=1000000");
+    }
+    let mut rt = locowm_deploy::Runtime::load(&controller, locowm_deploy::RuntimeConfig::default())?;
+    let model = RobotModel::load(&default_urdf())?;
+    let mut robot = SimRobot::new(sc.env(model));
+    let t0 = std::time::Instant::now();
+    let report = run_deploy_sim(&mut rt, &mut robot, ticks);
+    let k = robot.env.base_kinematics(0);
+    let travel = k.position[0] - robot.env.origin(0)[0];
+    println!(
+        "{}: {} ticks ({:.1} s simulated) in {:.1} s wall; {} episode end(s); watchdog: {}; forward travel {travel:.2} m",
+        rt.label(),
+        report.ticks,
+        report.ticks as f32 * 0.02,
+        t0.elapsed().as_secs_f32(),
+        report.episodes,
+        if report.faults.is_empty() {
+            "never held".to_string()
+        } else {
+            report
+                .faults
+                .iter()
+                .map(|(f, n)| format!("{f:?} × {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        },
+    );
+    Ok(())
+}
