@@ -10,7 +10,7 @@ use crate::Flags;
 
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let Some(which) = args.first() else {
-        bail!("bench needs a target: sim, nn, ppo or wmqp")
+        bail!("bench needs a target: sim, nn, ppo, wmqp or deploy")
     };
     let mut flags = Flags::new(&args[1..]);
     match which.as_str() {
@@ -54,7 +54,19 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             }
             bench_wmqp(as_json, std::path::Path::new(&stage1), steps)
         }
-        other => bail!("unknown bench {other:?}: expected sim, nn, ppo or wmqp"),
+        "deploy" => {
+            let as_json = flags.switch("--json");
+            let stage1 = flags
+                .value("--stage1")?
+                .unwrap_or_else(|| "assets/checkpoints/stage1".into());
+            let ticks: usize = flags.parsed("--ticks")?.unwrap_or(1000);
+            flags.finish()?;
+            if ticks < 10 {
+                bail!("--ticks must be at least 10");
+            }
+            bench_deploy(as_json, std::path::Path::new(&stage1), ticks)
+        }
+        other => bail!("unknown bench {other:?}: expected sim, nn, ppo, wmqp or deploy"),
     }
 }
 
@@ -699,6 +711,80 @@ fn bench_wmqp(as_json: bool, stage1: &std::path::Path, steps: usize) -> Result<(
     println!(
         "{}",
         json!({"bench": "wmqp", "steps": steps, "threads": 1, "cases": rows, "qp": c})
+    );
+    Ok(())
+}
+
+/// Latency of one full deploy tick (`Runtime::tick`: observation build from the raw frame,
+/// the controller, the action path and clamps), batch 1, on frames recorded from the base
+/// policy following speed steps on flat ground with the payload; Base, LocoWM (the real world
+/// model, an adapter of random weights: the latency does not depend on them) and WM-QP.
+fn bench_deploy(as_json: bool, stage1: &std::path::Path, ticks: usize) -> Result<()> {
+    use locowm_adapter::ResidualController;
+    use locowm_adapter::checkpoint::{CheckpointDir, Verify};
+    use locowm_deploy::{Runtime, RuntimeConfig};
+    use locowm_eval::deploy_sim::{DeployScenario, RobotIo, SimRobot};
+    use locowm_sim::{RobotModel, default_urdf};
+    let model = RobotModel::load(&default_urdf())?;
+    let ck = CheckpointDir::open(stage1, Verify::Manifest)?;
+    let sc = DeployScenario {
+        seconds: ticks as f32 * 0.02,
+        command: locowm_sim::commands::CommandProfile::Steps {
+            values: vec![0.0, 1.0, -1.0, 1.0, 0.0],
+            hold_s: 3.0,
+        },
+        ..DeployScenario::default()
+    };
+    // record the frames the base policy meets
+    let mut robot = SimRobot::new(sc.env(model.clone()));
+    let mut rt = Runtime::load(stage1, RuntimeConfig::default())?;
+    let mut frames = Vec::with_capacity(ticks);
+    for _ in 0..ticks {
+        let f = robot.read().expect("the simulator always reports");
+        let out = rt.tick(Some(&f));
+        frames.push(f);
+        if robot.write(&out) {
+            rt.reset();
+        }
+    }
+    let mut rng = Rng::seed_from_u64(7);
+    let adapter = Mlp::new(&MlpConfig::new(&[locowm_sim::spec::ADAPTER_IN, 256, 128, 16]), &mut rng);
+    let locowm = ResidualController::new(ck.actor()?, ck.substate_model("world_model.safetensors")?, adapter);
+    let wmqp_dir = locowm_sim::workspace_root().0.join("target/bench-deploy/wmqp");
+    crate::wmqp::make(stage1, std::path::Path::new(crate::wmqp::WMQP_PROFILE), &wmqp_dir)?;
+    let mut runtimes = vec![
+        ("Base Policy", Runtime::load(stage1, RuntimeConfig::default())?),
+        (
+            "LocoWM (random adapter)",
+            Runtime::new(Box::new(locowm), "LocoWM".into(), RuntimeConfig::default()),
+        ),
+        ("WM-QP", Runtime::load(&wmqp_dir, RuntimeConfig::default())?),
+    ];
+    let mut rows = Vec::new();
+    for (name, rt) in &mut runtimes {
+        for f in frames.iter().take(20) {
+            rt.tick(Some(f));
+        }
+        rt.reset();
+        let t: Vec<f64> = frames
+            .iter()
+            .map(|f| {
+                let t0 = Instant::now();
+                let out = rt.tick(Some(f));
+                let dt = t0.elapsed().as_secs_f64() * 1e6;
+                std::hint::black_box(out);
+                dt
+            })
+            .collect();
+        let (p50, p99, max) = percentiles(t);
+        if !as_json {
+            eprintln!("{name:>28}: one tick p50 {p50:>8.1} µs, p99 {p99:>8.1} µs, max {max:>8.1} µs");
+        }
+        rows.push(json!({"case": name, "p50_us": p50, "p99_us": p99, "max_us": max}));
+    }
+    println!(
+        "{}",
+        json!({"bench": "deploy", "ticks": ticks, "batch": 1, "cases": rows})
     );
     Ok(())
 }
