@@ -1,4 +1,4 @@
-//! `cargo xtask deploy-sim --controller <dir> [--scenario FILE] [--ticks N]`: the deploy
+//! `cargo xtask deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap]`: the deploy
 //! runtime (`locowm_deploy::Runtime`) against the simulator at 50 Hz, raw sensor frames only
 //! (`locowm_eval::deploy_sim`).
 
@@ -19,6 +19,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     );
     let scenario = flags.value("--scenario")?.map(PathBuf::from);
     let ticks: Option<usize> = flags.parsed("--ticks")?;
+    let record = flags.value("--record")?.map(PathBuf::from);
     flags.finish()?;
     let sc = match &scenario {
         Some(p) => DeployScenario::load(&crate::paths::resolve(p)?).map_err(anyhow::Error::msg)?,
@@ -32,7 +33,19 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let model = RobotModel::load(&default_urdf())?;
     let mut robot = SimRobot::new(sc.env(model));
     let t0 = std::time::Instant::now();
-    let report = run_deploy_sim(&mut rt, &mut robot, ticks);
+    let mut recorder = record
+        .as_deref()
+        .map(|p| locowm_deploy::Recorder::create(p, 0.02))
+        .transpose()?;
+    let report = run_deploy_sim(&mut rt, &mut robot, ticks, recorder.as_mut());
+    if let Some(r) = recorder {
+        let dropped = r.dropped();
+        let n = r.finish()?;
+        eprintln!(
+            "flight recorder: {n} ticks in {} ({dropped} dropped)",
+            record.as_deref().map(|p| p.display().to_string()).unwrap_or_default()
+        );
+    }
     let k = robot.env.base_kinematics(0);
     let travel = k.position[0] - robot.env.origin(0)[0];
     println!(

@@ -75,10 +75,11 @@ commands:
                       steps and a triangle wave) or push recovery (directions x forces), for
                       each controller; writes metrics.json, metrics.csv, table.md, a LaTeX
                       booktabs table.tex, and for accel/push the figures (PNG and SVG)
-  deploy-sim --controller <dir> [--scenario FILE] [--ticks N]
+  deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap]
                       the deploy runtime (observation from raw sensor frames, the action
                       path, the watchdog) against the simulator at 50 Hz; a scenario TOML
-                      gives terrain, seconds, seed, payload and the command profile
+                      gives terrain, seconds, seed, payload and the command profile;
+                      --record writes the flight recorder's MCAP
   make-wmqp [--stage1 assets/checkpoints/stage1] [--config configs/wmqp.toml] [--out assets/checkpoints/wmqp]
                       the WM-QP baseline's checkpoint: the Stage-1 actor and world model
                       (copied, sha256 in the manifest) and wmqp.toml (the profile's QP

@@ -7,15 +7,16 @@
 //! locowm-wm and locowm-adapter for the composed controller) — never on the simulator, PPO or
 //! evaluation. [`Runtime`] runs any committed controller tick by tick with the simulator's
 //! action path (locowm-spec's `ActionPath`), clamps to the joint and wheel-speed limits, and a
-//! watchdog ([`Fault`]). The flight recorder, sim-in-the-loop and the latency bench are not
-//! here yet (issue 20).
+//! watchdog ([`Fault`]), and [`Recorder`], the flight recorder (MCAP from a background thread).
 #![warn(missing_docs)]
 
 use std::path::Path;
 
 use locowm_nn::{Mlp, MlpWorkspace, NnError};
 
+pub mod recorder;
 pub mod runtime;
+pub use recorder::{Recorder, TickRecord};
 pub use runtime::{Fault, Runtime, RuntimeConfig, TickOutput};
 
 /// A frozen actor network evaluated one observation at a time.

@@ -139,12 +139,28 @@ pub struct DeploySimReport {
     pub faults: Vec<(Fault, usize)>,
 }
 
-/// Runs `runtime` against `robot` for `ticks` ticks.
-pub fn run_deploy_sim(runtime: &mut Runtime, robot: &mut dyn RobotIo, ticks: usize) -> DeploySimReport {
+/// Runs `runtime` against `robot` for `ticks` ticks, each tick into `recorder` when given.
+pub fn run_deploy_sim(
+    runtime: &mut Runtime,
+    robot: &mut dyn RobotIo,
+    ticks: usize,
+    mut recorder: Option<&mut locowm_deploy::Recorder>,
+) -> DeploySimReport {
     let mut report = DeploySimReport::default();
-    for _ in 0..ticks {
+    for tick in 0..ticks {
         let frame = robot.read();
         let out = runtime.tick(frame.as_ref());
+        if let Some(r) = recorder.as_deref_mut() {
+            let mut observation = [0.0f32; 262];
+            observation.copy_from_slice(runtime.observation());
+            r.record(locowm_deploy::TickRecord {
+                tick: tick as u64,
+                frame,
+                fresh: frame.is_some(),
+                observation,
+                out,
+            });
+        }
         if let Some(f) = out.fault {
             match report.faults.iter_mut().find(|(g, _)| *g == f) {
                 Some((_, n)) => *n += 1,

@@ -538,7 +538,7 @@ fn issue_20_deploy_sim_acts_as_the_eval_controller() {
         "mlp".into(),
         locowm_deploy::RuntimeConfig::default(),
     );
-    let report = run_deploy_sim(&mut rt, &mut SimRobot::new(env), ticks);
+    let report = run_deploy_sim(&mut rt, &mut SimRobot::new(env), ticks, None);
     assert_eq!(report.faults, vec![]);
     assert!(report.episodes >= 2, "3 s episodes: {} ended", report.episodes);
     for (t, (x, y)) in direct.iter().zip(&report.actions).enumerate() {
