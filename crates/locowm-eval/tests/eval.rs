@@ -548,3 +548,67 @@ fn issue_20_deploy_sim_acts_as_the_eval_controller() {
         );
     }
 }
+
+/// Issue 18: snapshots of the acceleration and push tables from synthetic results whose every
+/// value is known (`LOCOWM_UPDATE_SNAPSHOTS=1` rewrites them).
+#[test]
+fn issue_18_table_snapshots() {
+    use locowm_eval::accel::{
+        AccelProfile, AccelResult, AccelTrial, accel_csv, accel_latex, accel_markdown, accel_rows,
+    };
+    use locowm_eval::push::{PushSettings, PushTrial, push_csv, push_latex, push_map, push_markdown};
+    let trial = |profile, k: f32, kept| AccelTrial {
+        profile,
+        tilt_error_deg: [1.0 + k, 3.0 + k, 0.5 + k],
+        correlation: 0.25 * k,
+        lag_s: -0.04 * k,
+        lag_correlation: 0.3 * k,
+        e_track: 0.1 + 0.01 * k,
+        az_mean: 0.2,
+        slide_m: if kept { 0.01 * k } else { f32::NAN },
+        payload_kept: kept,
+        fell: k > 2.5,
+    };
+    let r = AccelResult {
+        trials: vec![
+            trial(AccelProfile::Steps, 1.0, true),
+            trial(AccelProfile::Steps, 3.0, false),
+            trial(AccelProfile::Triangle, 2.0, true),
+        ],
+        traces: Vec::new(),
+    };
+    let rows = accel_rows("Base Policy", &r);
+    let opts = EvalOptions {
+        trials: 2,
+        push: PushSettings {
+            directions: 4,
+            forces_n: vec![100.0, 200.0],
+            trials: 2,
+            ..PushSettings::default()
+        },
+        ..EvalOptions::default()
+    };
+    snapshot("accel.md", &accel_markdown(&rows, &opts));
+    snapshot("accel.tex", &accel_latex(&rows, &opts));
+    snapshot("accel.csv", &accel_csv(&rows));
+    let mut trials = Vec::new();
+    for d in 0..4 {
+        for (k, &f) in opts.push.forces_n.iter().enumerate() {
+            for t in 0..2 {
+                let ok = k == 0 || (d % 2 == 0 && t == 0);
+                trials.push(PushTrial {
+                    direction: d,
+                    direction_deg: opts.push.direction_deg(d),
+                    force_n: f,
+                    success: ok,
+                    fell: !ok && d == 1,
+                    payload_kept: ok || d == 1,
+                });
+            }
+        }
+    }
+    let maps = vec![push_map("Base Policy", &opts.push, &trials)];
+    snapshot("push.md", &push_markdown(&maps, &opts));
+    snapshot("push.tex", &push_latex(&maps, &opts));
+    snapshot("push.csv", &push_csv(&maps));
+}
