@@ -33,6 +33,10 @@ struct Scenario {
     /// Velocity command profile seen by the policy.
     #[serde(default)]
     command: Option<CommandProfile>,
+    /// Episode length, s (default: longer than the rollout); episodes that end are marked in
+    /// the stream (`episode_end`) and the next starts.
+    #[serde(default)]
+    episode_s: Option<f32>,
     /// Open-loop joint targets: 12 leg angles (rad) and 4 wheel speeds (rad/s), each held
     /// from `at_s` on.
     #[serde(default)]
@@ -52,6 +56,11 @@ fn load(path: &Path) -> Result<Scenario> {
     let p = path.display();
     if !(s.seconds > 0.0 && s.seconds <= 600.0) {
         bail!("{p}: seconds: must be in (0, 600]");
+    }
+    if let Some(e) = s.episode_s
+        && !(e.is_finite() && e > 0.0)
+    {
+        bail!("{p}: episode_s: must be a positive number of seconds");
     }
     if s.policy.is_none() && s.targets.is_empty() {
         bail!("{p}: targets: give open-loop [[targets]] or a policy");
@@ -74,7 +83,10 @@ const STATE_SCHEMA: &str = r#"{
   "type": "object",
   "title": "locowm.Go2wState",
   "properties": {
-    "t": {"type": "number", "description": "seconds since reset"},
+    "t": {"type": "number", "description": "seconds since the rollout started"},
+    "episode": {"type": "integer", "description": "episode index, from 0"},
+    "episode_end": {"type": ["string", "null"], "enum": ["terminated", "time_out", null],
+      "description": "set on the last step of an episode; the next message is the new episode's first state"},
     "command": {"type": "array", "items": {"type": "number"}},
     "reward": {"type": "number"},
     "base": {"type": "object", "properties": {
@@ -82,18 +94,22 @@ const STATE_SCHEMA: &str = r#"{
       "orientation_xyzw": {"type": "array", "items": {"type": "number"}},
       "linear_velocity": {"type": "array", "items": {"type": "number"}},
       "angular_velocity": {"type": "array", "items": {"type": "number"}},
-      "linear_acceleration": {"type": "array", "items": {"type": "number"}}}},
+      "linear_acceleration": {"type": "array", "items": {"type": "number"}}},
+      "required": ["position", "orientation_xyzw", "linear_velocity", "angular_velocity", "linear_acceleration"]},
     "joints": {"type": "object", "properties": {
       "names": {"type": "array", "items": {"type": "string"}},
       "position": {"type": "array", "items": {"type": "number"}},
       "velocity": {"type": "array", "items": {"type": "number"}},
-      "torque": {"type": "array", "items": {"type": "number"}}}},
+      "torque": {"type": "array", "items": {"type": "number"}}},
+      "required": ["names", "position", "velocity", "torque"]},
     "wheel_contact_force": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
     "payload": {"type": ["object", "null"], "properties": {
       "position": {"type": "array", "items": {"type": "number"}},
       "orientation_xyzw": {"type": "array", "items": {"type": "number"}},
-      "tipped": {"type": "boolean"}, "dropped": {"type": "boolean"}}}
-  }
+      "tipped": {"type": "boolean"}, "dropped": {"type": "boolean"}},
+      "required": ["position", "orientation_xyzw", "tipped", "dropped"]}
+  },
+  "required": ["t", "episode", "episode_end", "command", "reward", "base", "joints", "wheel_contact_force", "payload"]
 }"#;
 
 pub(crate) fn run(args: &[String]) -> Result<()> {
@@ -118,7 +134,7 @@ pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathB
         randomization: Randomization::none(),
         random_initial_episode_length: false,
         payload: s.payload.then(PayloadConfig::default),
-        episode_s: s.seconds + 1.0,
+        episode_s: s.episode_s.unwrap_or(s.seconds + 1.0),
         ..Default::default()
     };
     let dt = cfg.control_dt();
@@ -150,6 +166,7 @@ pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathB
     let q0 = Actuation::default().q0;
     let steps = (s.seconds / dt).round() as usize;
     let mut action = vec![0.0f32; ACTIONS];
+    let mut episode = 0usize;
     for k in 0..steps {
         let t = k as f32 * dt;
         match &mut policy {
@@ -163,7 +180,16 @@ pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathB
                 }
             }
         }
-        let reward = env.step(&action).reward[0];
+        let out = env.step(&action);
+        let reward = out.reward[0];
+        // an episode that ends is marked on its last message, not reset silently
+        let end = if out.terminated[0] {
+            Some("terminated")
+        } else if out.truncated[0] {
+            Some("time_out")
+        } else {
+            None
+        };
         let (pose, v, wv) = env.base_state(0);
         let (q, qd) = env.joint_state(0);
         let torques = &env_torques(&env);
@@ -175,6 +201,8 @@ pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathB
         });
         let msg = json!({
             "t": t + dt,
+            "episode": episode,
+            "episode_end": end,
             "command": env.command(0),
             "reward": reward,
             "base": {"position": pose.translation.to_array(), "orientation_xyzw": pose.rotation.to_array(),
@@ -194,6 +222,7 @@ pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathB
             },
             msg.to_string().as_bytes(),
         )?;
+        episode += usize::from(end.is_some());
     }
     w.finish()?;
     drop(w);
@@ -230,6 +259,22 @@ mod tests {
         assert_eq!(v["joints"]["names"][12], "FR_foot_joint");
         assert_eq!(v["joints"]["torque"].as_array().unwrap().len(), 16);
         assert!(v["payload"]["position"][2].as_f64().unwrap() > 0.3);
+        assert_eq!((v["episode"].as_u64(), v["episode_end"].is_null()), (Some(0), true));
+        // an episode that ends is marked on its last message and the next one counts on
+        std::fs::write(&scen, "terrain = \"flat\"\nseconds = 1.0\nepisode_s = 0.5\n[[targets]]\nat_s = 0.0\njoint_targets = [0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.0, 0.0, 0.0]\n").unwrap();
+        write_rollout(&scen, &out).unwrap();
+        let bytes = std::fs::read(&out).unwrap();
+        let v: Vec<serde_json::Value> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| serde_json::from_slice(&m.unwrap().data).unwrap())
+            .collect();
+        let ends: Vec<usize> = (0..v.len()).filter(|&k| !v[k]["episode_end"].is_null()).collect();
+        assert_eq!(ends, vec![24, 49], "0.5 s episodes of 25 steps");
+        assert_eq!(v[24]["episode_end"], "time_out");
+        assert_eq!(
+            (v[24]["episode"].as_u64(), v[25]["episode"].as_u64()),
+            (Some(0), Some(1))
+        );
 
         std::fs::write(
             &scen,
