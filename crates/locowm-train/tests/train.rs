@@ -659,7 +659,11 @@ fn issue_21_wmqp_checkpoints_load_and_refuse_bad_settings() {
     // the knee's joint limits in raw action units: (lower − q0) / 0.25
     let text = std::fs::read_to_string(out.join(WMQP_FILE)).unwrap();
     assert!(text.contains("-4.8908"), "{text}");
-    let bad = text.replace("lambda = 0.1", "lambda = nan");
+    let bad: String = text
+        .lines()
+        .map(|l| if l.starts_with("lambda = ") { "lambda = nan" } else { l })
+        .collect::<Vec<_>>()
+        .join("\n");
     assert_ne!(bad, text);
     std::fs::write(out.join(WMQP_FILE), &bad).unwrap();
     let mut m = Manifest::read(&out).unwrap();
