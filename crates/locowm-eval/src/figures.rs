@@ -127,63 +127,19 @@ impl Figure for AccelFigure<'_> {
         for (r, tr) in self.traces.iter().enumerate() {
             let name = tr.profile.map_or("?", |p| p.name());
             let t_end = tr.t.last().copied().unwrap_or(1.0);
-            // velocities
-            let (lo, hi) = range(tr.v_cmd.iter().chain(&tr.v_x).copied(), 0.08);
-            let mut c = ChartBuilder::on(&rows[3 * r])
-                .caption(format!("{name}: v_cmd and v_x (m/s)"), (FONT_FAMILY, 15))
-                .margin(8)
-                .x_label_area_size(28)
-                .y_label_area_size(44)
-                .build_cartesian_2d(0f32..t_end, lo..hi)
-                .map_err(s)?;
-            c.configure_mesh()
-                .x_desc("t (s)")
-                .label_style((FONT_FAMILY, 12))
-                .draw()
-                .map_err(s)?;
-            let pts = |y: &[f32]| tr.t.iter().copied().zip(y.iter().copied()).collect::<Vec<_>>();
-            c.draw_series(LineSeries::new(pts(&tr.v_cmd), BLACK.stroke_width(2)))
-                .map_err(s)?
-                .label("v_cmd")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
-            c.draw_series(LineSeries::new(pts(&tr.v_x), PALETTE[0].stroke_width(2)))
-                .map_err(s)?
-                .label("v_x")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], PALETTE[0]));
-            c.configure_series_labels()
-                .label_font((FONT_FAMILY, 12))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(s)?;
-            // pitch
-            let (lo, hi) = range(tr.pitch_deg.iter().chain(&tr.ideal_pitch_deg).copied(), 0.08);
-            let mut c = ChartBuilder::on(&rows[3 * r + 1])
-                .caption(format!("{name}: pitch θ and ideal θ* (°)"), (FONT_FAMILY, 15))
-                .margin(8)
-                .x_label_area_size(28)
-                .y_label_area_size(44)
-                .build_cartesian_2d(0f32..t_end, lo..hi)
-                .map_err(s)?;
-            c.configure_mesh()
-                .x_desc("t (s)")
-                .label_style((FONT_FAMILY, 12))
-                .draw()
-                .map_err(s)?;
-            c.draw_series(LineSeries::new(pts(&tr.ideal_pitch_deg), BLACK.stroke_width(2)))
-                .map_err(s)?
-                .label("θ*")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
-            c.draw_series(LineSeries::new(pts(&tr.pitch_deg), PALETTE[3].stroke_width(2)))
-                .map_err(s)?
-                .label("θ")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], PALETTE[3]));
-            c.configure_series_labels()
-                .label_font((FONT_FAMILY, 12))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(s)?;
+            let v = [(&tr.v_cmd[..], "v_cmd", BLACK), (&tr.v_x[..], "v_x", PALETTE[0])];
+            time_panel(&rows[3 * r], &format!("{name}: v_cmd and v_x (m/s)"), &tr.t, t_end, &v)?;
+            let p = [
+                (&tr.ideal_pitch_deg[..], "θ*", BLACK),
+                (&tr.pitch_deg[..], "θ", PALETTE[3]),
+            ];
+            time_panel(
+                &rows[3 * r + 1],
+                &format!("{name}: pitch θ and ideal θ* (°)"),
+                &tr.t,
+                t_end,
+                &p,
+            )?;
             // scatter
             let in_event = |t: f32| r > 0 || (t >= self.event.0 && t < self.event.1);
             let sc: Vec<(f32, f32)> =
@@ -228,6 +184,42 @@ impl Figure for AccelFigure<'_> {
         }
         root.present().map_err(s)
     }
+}
+
+/// One panel of signals against time `t` (0 … `t_end`), each `(values, legend, colour)`.
+fn time_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    caption: &str,
+    t: &[f32],
+    t_end: f32,
+    series: &[(&[f32], &str, RGBColor)],
+) -> Result<(), String> {
+    let (lo, hi) = range(series.iter().flat_map(|(v, _, _)| v.iter().copied()), 0.08);
+    let mut c = ChartBuilder::on(area)
+        .caption(caption, (FONT_FAMILY, 15))
+        .margin(8)
+        .x_label_area_size(28)
+        .y_label_area_size(44)
+        .build_cartesian_2d(0f32..t_end, lo..hi)
+        .map_err(s)?;
+    c.configure_mesh()
+        .x_desc("t (s)")
+        .label_style((FONT_FAMILY, 12))
+        .draw()
+        .map_err(s)?;
+    for &(values, label, colour) in series {
+        let pts: Vec<(f32, f32)> = t.iter().copied().zip(values.iter().copied()).collect();
+        c.draw_series(LineSeries::new(pts, colour.stroke_width(2)))
+            .map_err(s)?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour));
+    }
+    c.configure_series_labels()
+        .label_font((FONT_FAMILY, 12))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(s)
 }
 
 /// Success rate → colour: red (0) through yellow (0.5) to green (1).
