@@ -34,6 +34,9 @@ pub trait Controller {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         Vec::new()
     }
+    /// Forgets any state carried from step to step (a protocol starts with it, so a controller
+    /// evaluated after another suite acts as a freshly loaded one); stateless by default.
+    fn reset(&mut self) {}
 }
 
 /// A bare base policy (its actor's mean) is a controller.

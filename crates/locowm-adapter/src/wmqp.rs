@@ -486,6 +486,10 @@ impl Controller for WmQpController {
             }
         }
     }
+    fn reset(&mut self) {
+        // new solvers (their equilibration is set by the first problem) and δ_prev = 0
+        self.qps.clear();
+    }
     fn counters(&self) -> Vec<(&'static str, u64)> {
         let c = self.counters;
         vec![
@@ -728,6 +732,31 @@ mod tests {
         bad[10] = f32::NAN;
         c.act(&bad, 3, &mut a);
         assert_eq!(c.counters().nonfinite, 1);
+    }
+
+    /// After `reset` the controller acts exactly as a fresh one: no δ_prev and no solver scaling
+    /// carried over from earlier problems (a suite run after another reproduces on its own).
+    #[test]
+    fn reset_acts_as_a_fresh_controller() {
+        use locowm_nn::{RngExt, SeedableRng};
+        let mut rng = locowm_nn::Rng::seed_from_u64(12);
+        let steps: Vec<Vec<f32>> = (0..4)
+            .map(|_| (0..2 * POLICY_OBS).map(|_| rng.random_range(-1.0f32..1.0)).collect())
+            .collect();
+        let run = |c: &mut WmQpController| {
+            let mut out = Vec::new();
+            for o in &steps {
+                let mut a = vec![0.0f32; 2 * ACTIONS];
+                c.act(o, 2, &mut a);
+                out.push(a);
+            }
+            out
+        };
+        let fresh = run(&mut controller(1e-4));
+        let mut used = controller(1e-4);
+        run(&mut used);
+        used.reset();
+        assert_eq!(run(&mut used), fresh);
     }
 
     #[test]

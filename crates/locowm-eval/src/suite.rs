@@ -280,6 +280,7 @@ fn run_each<R>(
     let mut out = Vec::new();
     for c in loaded {
         let label = c.label.clone();
+        c.controller.reset();
         let before = c.controller.counters();
         let r = protocol(c.controller.as_mut(), model.clone(), opts, &mut |done, total| {
             progress(&label, done, total)
