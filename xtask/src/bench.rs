@@ -60,11 +60,12 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
                 .value("--stage1")?
                 .unwrap_or_else(|| "assets/checkpoints/stage1".into());
             let ticks: usize = flags.parsed("--ticks")?.unwrap_or(1000);
+            let torch = flags.value("--torch")?;
             flags.finish()?;
             if ticks < 10 {
                 bail!("--ticks must be at least 10");
             }
-            bench_deploy(as_json, std::path::Path::new(&stage1), ticks)
+            bench_deploy(as_json, std::path::Path::new(&stage1), ticks, torch.as_deref())
         }
         other => bail!("unknown bench {other:?}: expected sim, nn, ppo, wmqp or deploy"),
     }
@@ -718,12 +719,15 @@ fn bench_wmqp(as_json: bool, stage1: &std::path::Path, steps: usize) -> Result<(
 /// Latency of one full deploy tick (`Runtime::tick`: observation build from the raw frame,
 /// the controller, the action path and clamps), batch 1, on frames recorded from the base
 /// policy following speed steps on flat ground with the payload; Base, LocoWM (the real world
-/// model, an adapter of random weights: the latency does not depend on them) and WM-QP.
-fn bench_deploy(as_json: bool, stage1: &std::path::Path, ticks: usize) -> Result<()> {
+/// model, an adapter of random weights: the latency does not depend on them) with f32 and with
+/// half weights, and WM-QP; with `--torch`, the same three LocoWM networks in PyTorch eager
+/// (`inference_mode`, 1 thread) on the recorded observations, in the same run.
+fn bench_deploy(as_json: bool, stage1: &std::path::Path, ticks: usize, torch: Option<&str>) -> Result<()> {
     use locowm_adapter::ResidualController;
     use locowm_adapter::checkpoint::{CheckpointDir, Verify};
     use locowm_deploy::{Runtime, RuntimeConfig};
-    use locowm_eval::deploy_sim::{DeployScenario, RobotIo, SimRobot};
+    use locowm_eval::deploy_sim::{DeployScenario, SimRobot, max_action_difference, record_frames, tick_latency};
+    use locowm_nn::InferencePrecision;
     use locowm_sim::{RobotModel, default_urdf};
     let model = RobotModel::load(&default_urdf())?;
     let ck = CheckpointDir::open(stage1, Verify::Manifest)?;
@@ -735,58 +739,118 @@ fn bench_deploy(as_json: bool, stage1: &std::path::Path, ticks: usize) -> Result
         },
         ..DeployScenario::default()
     };
-    // record the frames the base policy meets
-    let mut robot = SimRobot::new(sc.env(model.clone()));
-    let mut rt = Runtime::load(stage1, RuntimeConfig::default())?;
-    let mut frames = Vec::with_capacity(ticks);
-    for _ in 0..ticks {
-        let f = robot.read().expect("the simulator always reports");
-        let out = rt.tick(Some(&f));
-        frames.push(f);
-        if robot.write(&out) {
-            rt.reset();
-        }
-    }
+    let mut base = Runtime::load(stage1, RuntimeConfig::default())?;
+    let frames = record_frames(&mut base, &mut SimRobot::new(sc.env(model)), ticks);
     let mut rng = Rng::seed_from_u64(7);
     let adapter = Mlp::new(&MlpConfig::new(&[locowm_sim::spec::ADAPTER_IN, 256, 128, 16]), &mut rng);
-    let locowm = ResidualController::new(ck.actor()?, ck.substate_model("world_model.safetensors")?, adapter);
+    let (actor, wm) = (ck.actor()?, ck.substate_model("world_model.safetensors")?);
+    let locowm = |p: InferencePrecision| -> Result<Runtime> {
+        let (mut a, mut w, mut r) = (actor.clone(), wm.clone(), adapter.clone());
+        for net in [&mut a, &mut w.net, &mut r] {
+            net.set_inference_precision(p)?;
+        }
+        let c = ResidualController::new(a, w, r);
+        Ok(Runtime::new(Box::new(c), "LocoWM".into(), RuntimeConfig::default()))
+    };
     let wmqp_dir = locowm_sim::workspace_root().0.join("target/bench-deploy/wmqp");
     crate::wmqp::make(stage1, std::path::Path::new(crate::wmqp::WMQP_PROFILE), &wmqp_dir)?;
     let mut runtimes = vec![
-        ("Base Policy", Runtime::load(stage1, RuntimeConfig::default())?),
-        (
-            "LocoWM (random adapter)",
-            Runtime::new(Box::new(locowm), "LocoWM".into(), RuntimeConfig::default()),
-        ),
+        ("Base Policy", base),
+        ("LocoWM (random adapter)", locowm(InferencePrecision::F32)?),
+        ("LocoWM (random adapter), f16 weights", locowm(InferencePrecision::F16)?),
         ("WM-QP", Runtime::load(&wmqp_dir, RuntimeConfig::default())?),
     ];
     let mut rows = Vec::new();
     for (name, rt) in &mut runtimes {
-        for f in frames.iter().take(20) {
-            rt.tick(Some(f));
-        }
-        rt.reset();
-        let t: Vec<f64> = frames
-            .iter()
-            .map(|f| {
-                let t0 = Instant::now();
-                let out = rt.tick(Some(f));
-                let dt = t0.elapsed().as_secs_f64() * 1e6;
-                std::hint::black_box(out);
-                dt
-            })
-            .collect();
-        let (p50, p99, max) = percentiles(t);
+        let l = tick_latency(rt, &frames);
         if !as_json {
-            eprintln!("{name:>28}: one tick p50 {p50:>8.1} µs, p99 {p99:>8.1} µs, max {max:>8.1} µs");
+            eprintln!(
+                "{name:>38}: one tick p50 {:>8.1} µs, p99 {:>8.1} µs, max {:>8.1} µs",
+                l.p50_us, l.p99_us, l.max_us
+            );
         }
-        rows.push(json!({"case": name, "p50_us": p50, "p99_us": p99, "max_us": max}));
+        rows.push(json!({"case": name, "p50_us": l.p50_us, "p99_us": l.p99_us, "max_us": l.max_us}));
     }
-    println!(
-        "{}",
-        json!({"bench": "deploy", "ticks": ticks, "batch": 1, "cases": rows})
+    // what half weights cost in action, on the real base policy and world model
+    let half_error = max_action_difference(
+        &mut locowm(InferencePrecision::F32)?,
+        &mut locowm(InferencePrecision::F16)?,
+        &frames,
     );
+    if !as_json {
+        eprintln!(
+            "{:>38}: max |a_f16 − a_f32| {half_error:.2e} (raw action units)",
+            "LocoWM half weights"
+        );
+    }
+    let mut out = json!({"bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows, "locowm_f16_max_action_error": half_error});
+    if let Some(py) = torch {
+        let peer = torch_deploy_peer(py, &actor, &wm, &adapter, &frames)?;
+        if !as_json {
+            eprintln!(
+                "{:>38}: forward  p50 {:>8.1} µs, p99 {:>8.1} µs, max {:>8.1} µs",
+                format!("PyTorch {} (3 networks)", peer["torch_version"].as_str().unwrap_or("?")),
+                peer["p50_us"].as_f64().unwrap_or(f64::NAN),
+                peer["p99_us"].as_f64().unwrap_or(f64::NAN),
+                peer["max_us"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        out["torch"] = peer;
+    }
+    println!("{out}");
     Ok(())
+}
+
+/// The PyTorch peer of the deploy tick's networks: writes the three networks and the recorded
+/// observations (built by a base-policy runtime from `frames`) to `target/bench-deploy/peer/`
+/// and runs `bench/python/torch_deploy.py` on them.
+fn torch_deploy_peer(
+    python: &str,
+    actor: &Mlp,
+    wm: &locowm_wm::WorldModel,
+    adapter: &Mlp,
+    frames: &[locowm_deploy::SensorFrame],
+) -> Result<serde_json::Value> {
+    let dir = locowm_sim::workspace_root().0.join("target/bench-deploy/peer");
+    std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+    actor.save(&dir.join("actor.safetensors"))?;
+    wm.save(&dir.join("world_model.safetensors"))?;
+    adapter.save(&dir.join("adapter.safetensors"))?;
+    use locowm_adapter::Controller;
+    use locowm_sim::spec::{ACTIONS, POLICY_OBS};
+    let mut builder = locowm_deploy::ObsBuilder::new();
+    let mut obs = Vec::with_capacity(frames.len() * POLICY_OBS);
+    for f in frames {
+        obs.extend_from_slice(builder.push(f));
+    }
+    // our composed actions on the first rows, for the peer to check that it computes the same
+    let check = frames.len().min(50);
+    let mut ours = locowm_adapter::ResidualController::new(actor.clone(), wm.clone(), adapter.clone());
+    let mut actions = vec![0.0f32; check * ACTIONS];
+    for (o, a) in obs.chunks_exact(POLICY_OBS).zip(actions.chunks_exact_mut(ACTIONS)) {
+        ours.act(o, 1, a);
+    }
+    let mut t = locowm_nn::TensorFile::default();
+    t.insert("obs", &[frames.len(), POLICY_OBS], &obs);
+    t.insert("actions", &[check, ACTIONS], &actions);
+    t.save(&dir.join("obs.safetensors"))?;
+    let script = locowm_sim::workspace_root().0.join("bench/python/torch_deploy.py");
+    let out = std::process::Command::new(python)
+        .arg(&script)
+        .arg(&dir)
+        .env("OMP_NUM_THREADS", "1")
+        .output()
+        .with_context(|| format!("--torch {python}: could not run {}", script.display()))?;
+    if !out.status.success() {
+        bail!(
+            "--torch {python}: {} failed: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.lines().last().unwrap_or(""))
+        .with_context(|| format!("--torch {python}: {} printed {text:?}", script.display()))
 }
 
 #[cfg(test)]

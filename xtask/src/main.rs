@@ -42,6 +42,13 @@ commands:
   bench ppo [--json] [--seeds N] [--steps N]
                       PPO on Pendulum-v1: deterministic 50-episode return after 200k steps
                       for seeds 0..3, and wall time
+  bench wmqp [--json] [--stage1 DIR] [--steps N]
+                      per-step latency of the base policy, LocoWM, the forecast Jacobian and
+                      WM-QP, batch 1
+  bench deploy [--json] [--stage1 DIR] [--ticks N] [--torch PYTHON]
+                      latency of one full deploy tick (p50, p99, max), batch 1: Base, LocoWM
+                      with f32 and half weights, WM-QP; with --torch, PyTorch eager on the same
+                      three networks in the same run
   check-figures [--update]
                       re-runs the cheap figures of docs/results.md (Pendulum, 5 seeds; the
                       committed base policy's flat drive) and fails when one drifts from

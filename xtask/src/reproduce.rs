@@ -1,8 +1,9 @@
-//! `cargo xtask reproduce-tables [--trials N] [--out DIR] [--train [--config FILE]]`: every
+//! `cargo xtask reproduce-tables [--trials N] [--out DIR] [--train [--profile NAME]]`: every
 //! evaluation suite on every committed checkpoint under `assets/checkpoints/`, or, with
-//! `--train`, on runs trained (or resumed) first: Stage 1 (`--config`, default the quick
-//! profile), WM-QP on it (`configs/wmqp.toml`), End-to-End, then React, Recon and LocoWM on
-//! that Stage-1 run's selected policy.
+//! `--train`, on runs trained (or resumed) first from `configs/{stage1,stage2,e2e}-NAME.toml`
+//! (default `scale`, the committed checkpoints' profiles): Stage 1, WM-QP on it
+//! (`configs/wmqp.toml`), End-to-End (its budget checked to be Stage 1's plus Stage 2's), then
+//! React, Recon and LocoWM on that Stage-1 run's selected policy.
 
 use std::path::PathBuf;
 
@@ -26,15 +27,18 @@ const METHODS: [(&str, &str); 6] = [
 /// The run directory `--train` trains in (and resumes).
 const TRAIN_RUN: &str = "runs/reproduce-stage1";
 
+/// The profile family `--train` uses by default: the committed checkpoints'.
+const DEFAULT_PROFILE: &str = "scale";
+
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
     let trials: usize = flags.parsed("--trials")?.unwrap_or(16);
     let out = PathBuf::from(flags.value("--out")?.unwrap_or_else(|| "results".into()));
     let train = flags.switch("--train");
-    let config = flags.value("--config")?.map(PathBuf::from);
+    let profile = flags.value("--profile")?;
     flags.finish()?;
-    if config.is_some() && !train {
-        bail!("--config only applies with --train");
+    if profile.is_some() && !train {
+        bail!("--profile only applies with --train");
     }
     let mut dirs: Vec<(Option<String>, PathBuf)> = Vec::new();
     let mut trained: Vec<&str> = Vec::new();
@@ -48,13 +52,22 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             }
             r
         };
-        let config = crate::paths::resolve(&config.unwrap_or_else(|| crate::train::QUICK_PROFILE.into()))?;
+        let name = profile.unwrap_or_else(|| DEFAULT_PROFILE.into());
+        let file = |stage: &str| crate::paths::resolve(std::path::Path::new(&format!("configs/{stage}-{name}.toml")));
+        let (config, s2_config, e2e_config) = (file("stage1")?, file("stage2")?, file("e2e")?);
+        // refuse a family whose End-to-End budget is not Stage 1's plus Stage 2's before
+        // anything trains
+        locowm_train::e2e::check_budget(
+            &locowm_train::Profile::from_toml_file(&config)?,
+            &locowm_train::stage2::Stage2Profile::from_toml_file(&s2_config)?,
+            &locowm_train::Profile::from_toml_file(&e2e_config)?,
+            &e2e_config.display().to_string(),
+        )?;
         let run_dir = PathBuf::from(TRAIN_RUN);
         let base = crate::train::train(&config, &run_dir, resume(&run_dir), None)?;
         dirs.push((Some("Base Policy".into()), base.clone()));
         trained.push("Base Policy");
         let e2e = PathBuf::from("runs/reproduce-e2e");
-        let e2e_config = crate::paths::resolve(std::path::Path::new("configs/e2e-quick.toml"))?;
         dirs.push((
             Some("End-to-End".into()),
             crate::train::train_e2e_run(&e2e_config, &e2e, resume(&e2e), None)?,
@@ -67,7 +80,6 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         )?;
         dirs.push((Some("WM-QP".into()), wmqp));
         trained.push("WM-QP");
-        let s2_config = crate::paths::resolve(std::path::Path::new(crate::train::STAGE2_QUICK))?;
         for v in [Variant::React, Variant::Recon, Variant::Locowm] {
             let d = PathBuf::from(format!("runs/reproduce-{}", v.name()));
             let best = crate::train::train_variant(v, &base, &s2_config, &d, resume(&d), None)?;
@@ -126,7 +138,10 @@ mod tests {
     #[test]
     fn flags_are_checked() {
         let e = |a: &[&str]| crate::error_of(run, a);
-        assert!(e(&["--config", "x.toml"]).contains("only applies with --train"));
+        assert!(e(&["--profile", "scale"]).contains("only applies with --train"));
+        assert!(e(&["--train", "--profile", "nosuch"]).contains("configs/stage1-nosuch.toml"));
+        // the smoke family's End-to-End budget does not add up: refused before training
+        assert!(e(&["--train", "--profile", "smoke"]).contains("e2e-smoke.toml"));
         assert!(e(&["--trials", "lots"]).contains("--trials"));
         assert!(e(&["--frobnicate"]).contains("--frobnicate"));
     }

@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use locowm_nn::{Mlp, atomic_write};
+use locowm_nn::{InferencePrecision, Mlp, atomic_write};
 use locowm_spec::{ACTIONS, POLICY_OBS};
 use locowm_wm::{SubstatePredictor, WorldModel};
 use serde::{Deserialize, Serialize};
@@ -227,6 +227,23 @@ pub struct Manifest {
     /// An online planner on the frozen Stage-1 models instead of a learned adapter.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub planner: Option<Planner>,
+    /// A Stage-2 adapter: the environment steps behind its frozen Stage-1 checkpoint
+    /// (`env_steps` counts Stage 2's own), so tables can state every method's budget.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stage1_env_steps: Option<u64>,
+}
+
+impl Manifest {
+    /// The environment steps behind the checkpoint in words, for table captions: "3.38 M" for a
+    /// single-stage policy, "3.07 M + 3.38 M (Stage 1)" for an adapter, "–" when unrecorded.
+    pub fn budget(&self) -> String {
+        let m = |n: u64| format!("{:.2} M", n as f64 / 1e6);
+        match (self.env_steps, self.stage1_env_steps) {
+            (Some(a), Some(b)) => format!("{} + {} (Stage 1)", m(a), m(b)),
+            (Some(a), None) => m(a),
+            (None, _) => "–".into(),
+        }
+    }
 }
 
 /// Online planners a checkpoint can hold.
@@ -437,6 +454,8 @@ pub struct LoadedController {
     pub dir: PathBuf,
     /// The controller.
     pub controller: Box<dyn Controller + Send>,
+    /// Its manifest (`None` only when loaded without verification and there is none).
+    pub manifest: Option<Manifest>,
 }
 
 impl std::fmt::Debug for LoadedController {
@@ -452,9 +471,25 @@ impl std::fmt::Debug for LoadedController {
 /// predictor and adapter — the manifest's `variant` says which predictor (a directory with an
 /// adapter and no variant is LocoWM, as before variants existed).
 pub fn load_controller(dir: &Path, verify: Verify) -> Result<LoadedController, CheckpointError> {
+    load_controller_with(dir, verify, InferencePrecision::F32)
+}
+
+/// [`load_controller`] with the batch-1 passes of its networks (policy, world model or Recon
+/// model, adapter) reading weights in `precision` (`Mlp::set_inference_precision`); WM-QP's
+/// planner keeps f32 (its Jacobian passes are its own).
+pub fn load_controller_with(
+    dir: &Path,
+    verify: Verify,
+    precision: InferencePrecision,
+) -> Result<LoadedController, CheckpointError> {
     let ck = CheckpointDir::open(dir, verify)?;
     let method = ck.manifest.as_ref().and_then(|m| m.method.clone());
-    let actor = ck.actor()?;
+    let set = |net: &mut Mlp, file: &str| {
+        net.set_inference_precision(precision)
+            .map_err(|e| err(&dir.join(file), "precision", e.to_string()))
+    };
+    let mut actor = ck.actor()?;
+    set(&mut actor, "actor.safetensors")?;
     let variant = ck.manifest.as_ref().and_then(|m| m.variant);
     if ck.manifest.as_ref().and_then(|m| m.planner) == Some(Planner::WmQp) {
         let wm = ck.substate_model("world_model.safetensors")?;
@@ -467,6 +502,7 @@ pub fn load_controller(dir: &Path, verify: Verify) -> Result<LoadedController, C
             label: method.unwrap_or_else(|| "WM-QP".into()),
             dir: dir.to_path_buf(),
             controller: Box::new(controller),
+            manifest: ck.manifest.clone(),
         });
     }
     if variant.is_none() && !dir.join("adapter.safetensors").exists() {
@@ -474,19 +510,23 @@ pub fn load_controller(dir: &Path, verify: Verify) -> Result<LoadedController, C
             label: method.unwrap_or_else(|| "Base Policy".into()),
             dir: dir.to_path_buf(),
             controller: Box::new(MlpController::new(actor)),
+            manifest: ck.manifest.clone(),
         });
     }
     let variant = variant.unwrap_or(Variant::Locowm);
-    let adapter = ck.mlp("adapter.safetensors", "adapter", variant.adapter_inputs(), ACTIONS)?;
+    let mut adapter = ck.mlp("adapter.safetensors", "adapter", variant.adapter_inputs(), ACTIONS)?;
+    set(&mut adapter, "adapter.safetensors")?;
     let controller: Box<dyn Controller + Send> = match variant {
         Variant::Locowm => {
-            let wm = ck.substate_model("world_model.safetensors")?;
+            let mut wm = ck.substate_model("world_model.safetensors")?;
             check_horizon(&ck, "world_model.safetensors", &wm, locowm_spec::HORIZON)?;
+            set(&mut wm.net, "world_model.safetensors")?;
             Box::new(ResidualController::new(actor, wm, adapter))
         }
         Variant::Recon => {
-            let recon = ck.substate_model("recon_model.safetensors")?;
+            let mut recon = ck.substate_model("recon_model.safetensors")?;
             check_horizon(&ck, "recon_model.safetensors", &recon, 1)?;
+            set(&mut recon.net, "recon_model.safetensors")?;
             Box::new(ResidualController::new(actor, recon, adapter))
         }
         Variant::React => Box::new(ResidualController::new(actor, react_forecast(), adapter)),
@@ -495,6 +535,7 @@ pub fn load_controller(dir: &Path, verify: Verify) -> Result<LoadedController, C
         label: method.unwrap_or_else(|| variant.label().into()),
         dir: dir.to_path_buf(),
         controller,
+        manifest: ck.manifest.clone(),
     })
 }
 

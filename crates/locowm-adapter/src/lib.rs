@@ -11,14 +11,13 @@
 //! by training, evaluation and deployment.
 //!
 //! It depends on locowm-nn, locowm-wm and locowm-spec; it knows nothing of the simulator or
-//! of training. The PPO training of the adapter and the React / Recon / WM-QP variants are
-//! not here yet.
+//! of training (the adapter's PPO training is locowm-train's; [`wmqp`] is the WM-QP baseline).
 #![warn(missing_docs)]
 
 pub mod checkpoint;
 pub mod wmqp;
 
-use locowm_nn::{Mlp, MlpWorkspace, Parallelism};
+use locowm_nn::{InferencePrecision, Mlp, MlpWorkspace, Parallelism};
 use locowm_wm::SubstatePredictor;
 
 /// Batched deterministic control: observations in, actions out.
@@ -37,6 +36,45 @@ pub trait Controller {
     /// Forgets any state carried from step to step (a protocol starts with it, so a controller
     /// evaluated after another suite acts as a freshly loaded one); stateless by default.
     fn reset(&mut self) {}
+    /// What the last [`Controller::act`] computed on the way for row `row` of its batch — the
+    /// base action, the forecast the correction read and the correction — for flight recorders
+    /// and traces; `None` for a controller without parts (a bare policy) or a row it did not act
+    /// on.
+    fn trace(&self, _row: usize) -> Option<Trace<'_>> {
+        None
+    }
+}
+
+/// One row of a composed controller's last step, as [`Controller::trace`] gives it: the
+/// executed action is `base_action + correction`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Trace<'a> {
+    /// The frozen base policy's mean action a_b.
+    pub base_action: &'a [f32],
+    /// What the correction read besides o and a_b: the world model's H × 9 forecast, React's
+    /// zeros, Recon's 9-value reconstruction.
+    pub forecast: &'a [f32],
+    /// The correction: the adapter's residual a_r, or WM-QP's δ.
+    pub correction: &'a [f32],
+}
+
+/// Row `row` of `batch`-row buffers as a [`Trace`] (`None` past the last row).
+pub(crate) fn trace_row<'a>(
+    base: &'a [f32],
+    forecast: &'a [f32],
+    correction: &'a [f32],
+    row: usize,
+    batch: usize,
+) -> Option<Trace<'a>> {
+    if row >= batch {
+        return None;
+    }
+    let (ad, fd) = (base.len() / batch, forecast.len() / batch);
+    Some(Trace {
+        base_action: &base[row * ad..(row + 1) * ad],
+        forecast: &forecast[row * fd..(row + 1) * fd],
+        correction: &correction[row * ad..(row + 1) * ad],
+    })
 }
 
 /// A bare base policy (its actor's mean) is a controller.
@@ -65,6 +103,11 @@ impl Controller for MlpController {
         self.net.output_dim()
     }
     fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) {
+        if batch == 1 && self.net.inference_precision() == InferencePrecision::F16 {
+            // half weights (`Mlp::set_inference_precision`, deployment): the packed batch-1 kernel
+            actions.copy_from_slice(self.net.forward_one(obs, &mut self.ws));
+            return;
+        }
         if self.ws.capacity() < batch {
             self.ws = self.net.workspace(batch);
         }
@@ -107,6 +150,8 @@ pub struct ResidualController<W: SubstatePredictor> {
     forecast: Vec<f32>,
     input: Vec<f32>,
     residual: Vec<f32>,
+    /// Rows of the last `act`.
+    batch: usize,
 }
 
 impl<W: SubstatePredictor> ResidualController<W> {
@@ -129,6 +174,7 @@ impl<W: SubstatePredictor> ResidualController<W> {
             forecast: Vec::new(),
             input: Vec::new(),
             residual: Vec::new(),
+            batch: 0,
         }
     }
 }
@@ -161,6 +207,10 @@ impl<W: SubstatePredictor> Controller for ResidualController<W> {
         for ((a, b), r) in actions.iter_mut().zip(&self.base_action).zip(&self.residual) {
             *a = b + r;
         }
+        self.batch = batch;
+    }
+    fn trace(&self, row: usize) -> Option<Trace<'_>> {
+        trace_row(&self.base_action, &self.forecast, &self.residual, row, self.batch)
     }
 }
 
@@ -218,5 +268,46 @@ mod tests {
         let mut b = vec![0.0; 4];
         plain.act(&obs, 2, &mut b);
         assert_eq!(a, b);
+    }
+
+    /// The trace of each row is its base action, forecast and residual, and they compose the
+    /// action bit for bit; a bare policy has none.
+    #[test]
+    fn trace_gives_each_rows_parts() {
+        let mut rng = Rng::seed_from_u64(2);
+        let base = Mlp::new(&MlpConfig::new(&[6, 8, 2]), &mut rng);
+        let mut wm = WorldModel::new(Mlp::new(&MlpConfig::new(&[8, 8, 18]), &mut rng), 6).unwrap();
+        let adapter = Mlp::new(&MlpConfig::new(&[26, 8, 2]), &mut rng);
+        let mut c = ResidualController::new(base.clone(), wm.clone(), adapter.clone());
+        assert!(c.trace(0).is_none(), "no trace before the first step");
+        let obs: Vec<f32> = (0..12).map(|i| (i as f32 * 0.37).sin()).collect();
+        let mut a = vec![0.0; 4];
+        c.act(&obs, 2, &mut a);
+        let mut plain = MlpController::new(base);
+        for r in 0..2 {
+            let t = c.trace(r).expect("row acted on");
+            let o = &obs[r * 6..(r + 1) * 6];
+            let mut b = [0.0f32; 2];
+            plain.act(o, 1, &mut b);
+            assert!(t.base_action.iter().zip(&b).all(|(p, q)| (p - q).abs() < 1e-6));
+            // one row at a time rounds differently from the batch of two: equal to 1e-5
+            let close = |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-5);
+            let mut z = [0.0f32; 18];
+            wm.predict(o, &b, 1, &mut z);
+            assert!(close(t.forecast, &z), "{:?} vs {z:?}", t.forecast);
+            let mut input = [0.0f32; 26];
+            adapter_input(o, &b, &z, 1, &mut input);
+            let mut res = [0.0f32; 2];
+            MlpController::new(adapter.clone()).act(&input, 1, &mut res);
+            assert!(close(t.correction, &res));
+            let sum: Vec<f32> = t.base_action.iter().zip(t.correction).map(|(x, y)| x + y).collect();
+            assert_eq!(
+                &a[2 * r..2 * r + 2],
+                &sum[..],
+                "the parts compose the action bit for bit"
+            );
+        }
+        assert!(c.trace(2).is_none());
+        assert!(plain.trace(0).is_none());
     }
 }

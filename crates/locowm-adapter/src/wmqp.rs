@@ -353,6 +353,11 @@ pub struct WmQpController {
     /// The forecast rows the QP reads: projected gravity x/y of every step.
     rows: Vec<usize>,
     counters: WmQpCounters,
+    /// The last `act`'s rows for [`Controller::trace`]: a_b, ẑ (NaN where none was computed), δ.
+    trace_base: Vec<f32>,
+    trace_forecast: Vec<f32>,
+    trace_delta: Vec<f32>,
+    batch: usize,
 }
 
 impl std::fmt::Debug for WmQpController {
@@ -409,6 +414,10 @@ impl WmQpController {
             settings,
             qps: Vec::new(),
             counters: WmQpCounters::default(),
+            trace_base: Vec::new(),
+            trace_forecast: Vec::new(),
+            trace_delta: Vec::new(),
+            batch: 0,
         })
     }
 
@@ -459,6 +468,11 @@ impl Controller for WmQpController {
             self.base_ws = self.base.workspace(batch);
         }
         actions.copy_from_slice(self.base.forward(o, batch, &mut self.base_ws, Parallelism::from_pool()));
+        let fd = self.forecast.len();
+        self.trace_base.resize(batch * ACTIONS, 0.0);
+        self.trace_delta.resize(batch * ACTIONS, 0.0);
+        self.trace_forecast.resize(batch * fd, 0.0);
+        self.batch = batch;
         for r in 0..batch {
             let orow = &o[r * POLICY_OBS..(r + 1) * POLICY_OBS];
             let a_b: [f32; ACTIONS] = actions[r * ACTIONS..(r + 1) * ACTIONS].try_into().expect("16 actions");
@@ -477,18 +491,32 @@ impl Controller for WmQpController {
                 row.qp.solve(&self.settings, input, &mut self.counters)
             } else {
                 self.counters.nonfinite += 1;
+                self.forecast.fill(f32::NAN);
                 None
             };
             let delta = delta.unwrap_or([0.0; ACTIONS]);
             self.qps[r].prev = delta;
             for k in 0..ACTIONS {
                 actions[r * ACTIONS + k] = a_b[k] + delta[k] as f32;
+                self.trace_delta[r * ACTIONS + k] = delta[k] as f32;
             }
+            self.trace_base[r * ACTIONS..(r + 1) * ACTIONS].copy_from_slice(&a_b);
+            self.trace_forecast[r * fd..(r + 1) * fd].copy_from_slice(&self.forecast);
         }
+    }
+    fn trace(&self, row: usize) -> Option<crate::Trace<'_>> {
+        crate::trace_row(
+            &self.trace_base,
+            &self.trace_forecast,
+            &self.trace_delta,
+            row,
+            self.batch,
+        )
     }
     fn reset(&mut self) {
         // new solvers (their equilibration is set by the first problem) and δ_prev = 0
         self.qps.clear();
+        self.batch = 0;
     }
     fn counters(&self) -> Vec<(&'static str, u64)> {
         let c = self.counters;
@@ -732,6 +760,44 @@ mod tests {
         bad[10] = f32::NAN;
         c.act(&bad, 3, &mut a);
         assert_eq!(c.counters().nonfinite, 1);
+    }
+
+    /// Each row's trace is the base action, the forecast and δ with a = a_b + δ bit for bit;
+    /// a row whose input was not finite has no forecast (NaN) and δ = 0.
+    #[test]
+    fn trace_rows_compose_the_action() {
+        use locowm_nn::{RngExt, SeedableRng};
+        let mut rng = locowm_nn::Rng::seed_from_u64(13);
+        let mut obs: Vec<f32> = (0..3 * POLICY_OBS).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        obs[POLICY_OBS + 7] = f32::NAN;
+        let mut c = controller(1e-4);
+        assert!(c.trace(0).is_none(), "no trace before the first step");
+        let mut a = vec![0.0f32; 3 * ACTIONS];
+        c.act(&obs, 3, &mut a);
+        let mut fresh = controller(1e-4);
+        let mut fc = vec![0.0f32; 5 * 9];
+        for r in 0..3 {
+            let t = c.trace(r).expect("a row it acted on");
+            assert_eq!(
+                (t.base_action.len(), t.forecast.len(), t.correction.len()),
+                (16, 45, 16)
+            );
+            for k in 0..ACTIONS {
+                assert_eq!(a[r * ACTIONS + k], t.base_action[k] + t.correction[k]);
+            }
+            if r == 1 {
+                assert!(t.forecast.iter().all(|v| v.is_nan()) && t.correction.iter().all(|&d| d == 0.0));
+            } else {
+                fresh
+                    .wm
+                    .predict(&obs[r * POLICY_OBS..(r + 1) * POLICY_OBS], t.base_action, 1, &mut fc);
+                // the Jacobian's pass rounds differently from a plain forward pass
+                assert!(t.forecast.iter().zip(&fc).all(|(p, q)| (p - q).abs() < 1e-5));
+            }
+        }
+        assert!(c.trace(3).is_none());
+        c.reset();
+        assert!(c.trace(0).is_none());
     }
 
     /// After `reset` the controller acts exactly as a fresh one: no δ_prev and no solver scaling

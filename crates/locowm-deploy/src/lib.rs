@@ -16,7 +16,7 @@ use locowm_nn::{Mlp, MlpWorkspace, NnError};
 
 pub mod recorder;
 pub mod runtime;
-pub use recorder::{Recorder, TickRecord};
+pub use recorder::{Recorder, TickParts, TickRecord};
 pub use runtime::{Fault, Runtime, RuntimeConfig, TickOutput};
 
 /// A frozen actor network evaluated one observation at a time.

@@ -8,6 +8,9 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 
+use locowm_adapter::Trace;
+use locowm_spec::{ACTIONS, FORECAST, POLICY_OBS};
+
 use crate::{Fault, SensorFrame, TickOutput};
 
 /// Records a tick holds; the queue has room for this many before it drops.
@@ -23,12 +26,46 @@ pub struct TickRecord {
     /// Whether a new frame arrived this tick.
     pub fresh: bool,
     /// The observation the controller saw.
-    pub observation: [f32; 262],
+    pub observation: [f32; POLICY_OBS],
     /// The output.
     pub out: TickOutput,
+    /// The composed controller's parts this tick, when it has them and acted.
+    pub parts: Option<TickParts>,
 }
 
-const SCHEMA: &str = r#"{"title":"locowm.DeployTick","type":"object","properties":{"tick":{"type":"integer"},"t_s":{"type":"number"},"fresh":{"type":"boolean"},"command":{"type":["array","null"]},"ang_vel":{"type":["array","null"]},"gravity":{"type":["array","null"]},"q":{"type":["array","null"]},"qd":{"type":["array","null"]},"observation":{"type":"array"},"action":{"type":"array"},"leg_targets":{"type":"array"},"wheel_velocity":{"type":"array"},"fault":{"type":["string","null"]}},"required":["tick","t_s","fresh","observation","action","leg_targets","wheel_velocity","fault"]}"#;
+/// A composed controller's tick, fixed-size: the base action, what the correction read and the
+/// correction (`out.action = base_action + correction`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TickParts {
+    /// a_b.
+    pub base_action: [f32; ACTIONS],
+    /// The forecast's first `forecast_len` values (45 for LocoWM, React and WM-QP; 9 for Recon).
+    pub forecast: [f32; FORECAST],
+    /// How many of `forecast` are set.
+    pub forecast_len: usize,
+    /// a_r (or WM-QP's δ).
+    pub correction: [f32; ACTIONS],
+}
+
+impl TickParts {
+    /// Copies a trace; `None` when its widths are not the policy's (16 actions, at most H × 9
+    /// forecast values).
+    pub fn from_trace(t: &Trace<'_>) -> Option<Self> {
+        let mut forecast = [0.0; FORECAST];
+        if t.base_action.len() != ACTIONS || t.correction.len() != ACTIONS || t.forecast.len() > forecast.len() {
+            return None;
+        }
+        forecast[..t.forecast.len()].copy_from_slice(t.forecast);
+        Some(Self {
+            base_action: t.base_action.try_into().ok()?,
+            forecast,
+            forecast_len: t.forecast.len(),
+            correction: t.correction.try_into().ok()?,
+        })
+    }
+}
+
+const SCHEMA: &str = r#"{"title":"locowm.DeployTick","type":"object","properties":{"tick":{"type":"integer"},"t_s":{"type":"number"},"fresh":{"type":"boolean"},"command":{"type":["array","null"]},"ang_vel":{"type":["array","null"]},"gravity":{"type":["array","null"]},"q":{"type":["array","null"]},"qd":{"type":["array","null"]},"observation":{"type":"array"},"action":{"type":"array"},"leg_targets":{"type":"array"},"wheel_velocity":{"type":"array"},"fault":{"type":["string","null"]},"base_action":{"type":["array","null"]},"forecast":{"type":["array","null"]},"correction":{"type":["array","null"]}},"required":["tick","t_s","fresh","observation","action","leg_targets","wheel_velocity","fault","base_action","forecast","correction"]}"#;
 
 /// Why the recorder failed.
 #[derive(Debug, thiserror::Error)]
@@ -95,6 +132,9 @@ fn write_all(path: &Path, rx: Receiver<TickRecord>, control_dt: f32) -> Result<u
             "leg_targets": arr(&r.out.leg_targets),
             "wheel_velocity": arr(&r.out.wheel_velocity),
             "fault": r.out.fault.map(|x: Fault| format!("{x:?}")),
+            "base_action": r.parts.map(|p| arr(&p.base_action)),
+            "forecast": r.parts.map(|p| arr(&p.forecast[..p.forecast_len])),
+            "correction": r.parts.map(|p| arr(&p.correction)),
         });
         let ns = (r.tick as f64 * f64::from(control_dt) * 1e9) as u64;
         w.write_to_known_channel(
@@ -183,6 +223,15 @@ mod tests {
                 fresh: tick > 0,
                 observation: [0.5; 262],
                 out,
+                parts: (tick % 2 == 0).then(|| {
+                    let z = [0.25f32; 9];
+                    let t = Trace {
+                        base_action: &[1.0; 16],
+                        forecast: &z,
+                        correction: &[tick as f32 - 1.0; 16],
+                    };
+                    TickParts::from_trace(&t).unwrap()
+                }),
             });
         }
         assert_eq!(r.dropped(), 0);
@@ -198,6 +247,24 @@ mod tests {
         assert_eq!(msgs[3]["fault"], "Stale(1)");
         assert!(msgs[0]["q"].is_null() && msgs[1]["q"].is_array());
         assert_eq!(msgs[7]["observation"].as_array().unwrap().len(), 262);
+        // the parts: present on the ticks that acted, the forecast at its own width
+        assert!(msgs[3]["base_action"].is_null() && msgs[3]["correction"].is_null());
+        assert_eq!(msgs[4]["base_action"][0], 1.0);
+        assert_eq!(msgs[4]["correction"][15], 3.0);
+        assert_eq!(msgs[4]["forecast"].as_array().unwrap().len(), 9);
         let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn parts_refuse_foreign_widths() {
+        let (short, base, long, full) = ([0.0f32; 15], [0.0f32; 16], [0.0f32; 46], [0.0f32; 45]);
+        let t = |b, f| Trace {
+            base_action: b,
+            forecast: f,
+            correction: &base,
+        };
+        assert!(TickParts::from_trace(&t(&short, &full)).is_none());
+        assert!(TickParts::from_trace(&t(&base, &long)).is_none());
+        assert_eq!(TickParts::from_trace(&t(&base, &full)).unwrap().forecast_len, 45);
     }
 }

@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
-use locowm_adapter::Controller;
-use locowm_adapter::checkpoint::{CheckpointError, Verify, load_controller};
+use locowm_adapter::checkpoint::{CheckpointError, Verify, load_controller_with};
+use locowm_adapter::{Controller, Trace};
+use locowm_nn::InferencePrecision;
 use locowm_spec::{
     ACTIONS, ActionPath, COMMAND_RANGE_LOCOMOTION, DEFAULT_POSE, LEG_FILTER_HZ, LEG_LOWER, LEG_UPPER, POLICY_OBS,
     WHEEL_FILTER_HZ, WHEEL_SPEED_LIMIT, lowpass_alpha,
@@ -34,6 +35,9 @@ pub struct RuntimeConfig {
     pub stale_ticks: u32,
     /// Accepted commands `[min, max]` per axis.
     pub command_range: [[f32; 2]; 3],
+    /// The weights the networks read each tick: f32 (what training wrote, the default) or
+    /// IEEE half (half the memory traffic; see docs/results.md for the action error it costs).
+    pub precision: InferencePrecision,
 }
 
 impl Default for RuntimeConfig {
@@ -43,6 +47,7 @@ impl Default for RuntimeConfig {
             control_dt: 0.02,
             stale_ticks: 3,
             command_range: COMMAND_RANGE_LOCOMOTION,
+            precision: InferencePrecision::F32,
         }
     }
 }
@@ -84,6 +89,8 @@ pub struct Runtime {
     missing: u32,
     faulted: bool,
     action: [f32; ACTIONS],
+    /// Whether the controller ran in the last tick (its trace is that tick's).
+    acted: bool,
 }
 
 impl std::fmt::Debug for Runtime {
@@ -108,7 +115,7 @@ impl Runtime {
     /// Loads any committed method's checkpoint directory (Base, End-to-End, React, Recon,
     /// LocoWM, WM-QP) through the sha256-checked manifest.
     pub fn load(dir: &Path, cfg: RuntimeConfig) -> Result<Self, CheckpointError> {
-        let c = load_controller(dir, Verify::Manifest)?;
+        let c = load_controller_with(dir, Verify::Manifest, cfg.precision)?;
         Ok(Self::new(c.controller, c.label, cfg))
     }
 
@@ -137,6 +144,7 @@ impl Runtime {
             missing: 0,
             faulted: false,
             action: [0.0; ACTIONS],
+            acted: false,
         }
     }
 
@@ -153,6 +161,13 @@ impl Runtime {
         self.missing = 0;
         self.faulted = false;
         self.action = [0.0; ACTIONS];
+        self.acted = false;
+    }
+
+    /// The last tick's base action, forecast and correction when the controller has parts
+    /// (React, Recon, LocoWM, WM-QP) and acted that tick (not when the watchdog held it).
+    pub fn trace(&self) -> Option<Trace<'_>> {
+        if self.acted { self.controller.trace(0) } else { None }
     }
 
     /// The last observation built (for the flight recorder).
@@ -185,6 +200,7 @@ impl Runtime {
                 }
             }
         };
+        self.acted = false;
         if let Some(f) = fault {
             return self.hold(f);
         }
@@ -198,6 +214,7 @@ impl Runtime {
         let obs = self.obs.push(&frame);
         let mut a = [0.0f32; ACTIONS];
         self.controller.act(obs, 1, &mut a);
+        self.acted = true;
         if !a.iter().all(|v| v.is_finite()) {
             return self.hold(Fault::NonFiniteAction);
         }

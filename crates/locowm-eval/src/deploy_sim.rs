@@ -159,6 +159,7 @@ pub fn run_deploy_sim(
                 fresh: frame.is_some(),
                 observation,
                 out,
+                parts: runtime.trace().as_ref().and_then(locowm_deploy::TickParts::from_trace),
             });
         }
         if let Some(f) = out.fault {
@@ -175,4 +176,72 @@ pub fn run_deploy_sim(
         report.ticks += 1;
     }
     report
+}
+/// The sensor frames `runtime` meets driving `robot` for `ticks` ticks (episodes restarted as
+/// they end), to replay through other runtimes: the latency benchmark's input.
+pub fn record_frames(runtime: &mut Runtime, robot: &mut dyn RobotIo, ticks: usize) -> Vec<SensorFrame> {
+    let mut frames = Vec::with_capacity(ticks);
+    for _ in 0..ticks {
+        let Some(f) = robot.read() else { continue };
+        let out = runtime.tick(Some(&f));
+        frames.push(f);
+        if robot.write(&out) {
+            runtime.reset();
+        }
+    }
+    frames
+}
+
+/// The largest |difference| between two runtimes' raw actions over the same frames (both reset
+/// first): e.g. half against f32 weights.
+pub fn max_action_difference(a: &mut Runtime, b: &mut Runtime, frames: &[SensorFrame]) -> f32 {
+    a.reset();
+    b.reset();
+    let mut worst = 0.0f32;
+    for f in frames {
+        let (x, y) = (a.tick(Some(f)), b.tick(Some(f)));
+        for (p, q) in x.action.iter().zip(&y.action) {
+            worst = worst.max((p - q).abs());
+        }
+    }
+    worst
+}
+
+/// One tick's latency percentiles, µs.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct TickLatency {
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Slowest tick.
+    pub max_us: f64,
+}
+
+/// Times `runtime.tick` on each frame (after 20 warm-up ticks and a reset), batch 1 on the
+/// calling thread.
+///
+/// # Panics
+/// If `frames` is empty.
+pub fn tick_latency(runtime: &mut Runtime, frames: &[SensorFrame]) -> TickLatency {
+    assert!(!frames.is_empty(), "no frames to time");
+    for f in frames.iter().take(20) {
+        runtime.tick(Some(f));
+    }
+    runtime.reset();
+    let mut t: Vec<f64> = frames
+        .iter()
+        .map(|f| {
+            let t0 = std::time::Instant::now();
+            std::hint::black_box(runtime.tick(Some(f)));
+            t0.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    let at = |q: f64| t[((t.len() - 1) as f64 * q).round() as usize];
+    TickLatency {
+        p50_us: at(0.5),
+        p99_us: at(0.99),
+        max_us: t[t.len() - 1],
+    }
 }

@@ -51,12 +51,39 @@ pub struct SuiteOutput {
 /// Progress of a suite: `(method label, steps done, steps in all)`.
 pub type SuiteProgress<'a> = &'a mut dyn FnMut(&str, usize, usize);
 
+/// Each controller's counters over the suite (see `locowm_adapter::Controller::counters`),
+/// gathered by `run_each`.
 type Counters = Vec<(String, Vec<(&'static str, u64)>)>;
 
-thread_local! {
-    /// The controllers' counters over the suite running on this thread (see
-    /// `locowm_adapter::Controller::counters`), gathered by `run_each`.
-    static COUNTERS: std::cell::RefCell<Counters> = const { std::cell::RefCell::new(Vec::new()) };
+/// What every suite's files carry besides its own table: the controllers' counters and each
+/// method's training budget.
+struct Notes {
+    counters: Counters,
+    budgets: Vec<(String, String)>,
+}
+
+impl Notes {
+    fn new(loaded: &[LoadedController]) -> Self {
+        Self {
+            counters: Vec::new(),
+            budgets: loaded
+                .iter()
+                .map(|c| {
+                    let b = c.manifest.as_ref().map_or_else(|| "–".into(), |m| m.budget());
+                    (c.label.clone(), b)
+                })
+                .collect(),
+        }
+    }
+
+    /// The budget line (Markdown) and its LaTeX comment.
+    fn budget_line(&self) -> String {
+        let parts: Vec<String> = self.budgets.iter().map(|(l, b)| format!("{l} {b}")).collect();
+        format!(
+            "Training environment steps behind each checkpoint (manifest `env_steps`): {}.",
+            parts.join("; ")
+        )
+    }
 }
 
 /// The counters as JSON and as a Markdown note (empty when no controller counts anything).
@@ -84,11 +111,12 @@ pub fn run_suite(
     progress: SuiteProgress<'_>,
 ) -> Result<SuiteOutput, SuiteError> {
     let t0 = Instant::now();
-    COUNTERS.with(|cell| cell.borrow_mut().clear());
-    let markdown = match suite {
+    let mut notes = Notes::new(loaded);
+    let n = &mut notes.counters;
+    let files = match suite {
         Suite::Terrain | Suite::Flat => {
             let protocol = if suite == Suite::Flat { run_flat } else { run_leveling };
-            let methods = run_methods(loaded, model, opts, progress, |c, m, o, p| protocol(c, m, o, p))?;
+            let methods = run_methods(loaded, model, opts, progress, n, |c, m, o, p| protocol(c, m, o, p))?;
             let report = Report {
                 suite,
                 options: opts.clone(),
@@ -97,32 +125,22 @@ pub fn run_suite(
             };
             if suite == Suite::Flat {
                 let md = flat_markdown(&report);
-                write_all(
-                    out,
+                Files::new(
                     &report,
                     serde_json::json!({}),
                     &flat_csv(&report),
                     &md,
                     &flat_latex(&report),
-                )?;
-                md
+                )
             } else {
                 let (per_terrain, per_condition) = leveling_rows(&report);
                 let md = leveling_markdown(&report);
                 let rows = serde_json::json!({"per_terrain": per_terrain, "per_condition": per_condition});
-                write_all(
-                    out,
-                    &report,
-                    rows,
-                    &leveling_csv(&report),
-                    &md,
-                    &leveling_latex(&report),
-                )?;
-                md
+                Files::new(&report, rows, &leveling_csv(&report), &md, &leveling_latex(&report))
             }
         }
         Suite::Success => {
-            let methods = run_methods(loaded, model, opts, progress, |c, m, o, p| run_success(c, m, o, p))?;
+            let methods = run_methods(loaded, model, opts, progress, n, |c, m, o, p| run_success(c, m, o, p))?;
             let report = Report {
                 suite,
                 options: opts.clone(),
@@ -131,11 +149,10 @@ pub fn run_suite(
             };
             let md = success_markdown(&report);
             let rows = serde_json::json!({"per_terrain": success_rows(&report)});
-            write_all(out, &report, rows, &success_csv(&report), &md, &success_latex(&report))?;
-            md
+            Files::new(&report, rows, &success_csv(&report), &md, &success_latex(&report))
         }
         Suite::Accel => {
-            let results = run_each(loaded, model, opts, progress, |c, m, o, p| run_accel(c, m, o, p))?;
+            let results = run_each(loaded, model, opts, progress, n, |c, m, o, p| run_accel(c, m, o, p))?;
             let rows: Vec<AccelRow> = results.iter().flat_map(|(l, _, r)| accel_rows(l, r)).collect();
             let md = accel_markdown(&rows, opts);
             let traces: serde_json::Map<String, serde_json::Value> = results
@@ -155,14 +172,13 @@ pub fn run_suite(
                     })
                     .collect(),
             };
-            write_all(
-                out,
+            let files = Files::new(
                 &report,
                 serde_json::json!({"rows": rows, "traces": traces}),
                 &accel_csv(&rows),
                 &md,
                 &accel_latex(&rows, opts),
-            )?;
+            );
             let s = &opts.accel;
             for (label, _, r) in &results {
                 let fig = AccelFigure {
@@ -172,10 +188,10 @@ pub fn run_suite(
                 };
                 write_png_svg(&out.join(format!("accel-{}", file_label(label))), &fig)?;
             }
-            md
+            files
         }
         Suite::Push => {
-            let results = run_methods(loaded, model, opts, progress, |c, m, o, p| run_push(c, m, o, p))?;
+            let results = run_methods(loaded, model, opts, progress, n, |c, m, o, p| run_push(c, m, o, p))?;
             let maps: Vec<PushMap> = results
                 .iter()
                 .map(|m| push_map(&m.label, &opts.push, &m.trials))
@@ -187,14 +203,13 @@ pub fn run_suite(
                 wall_s: t0.elapsed().as_secs_f32(),
                 methods: results,
             };
-            write_all(
-                out,
+            let files = Files::new(
                 &report,
                 serde_json::json!({"maps": maps}),
                 &push_csv(&maps),
                 &md,
                 &push_latex(&maps, opts),
-            )?;
+            );
             for m in &maps {
                 write_png_svg(
                     &out.join(format!("push-{}", file_label(&m.method))),
@@ -202,26 +217,10 @@ pub fn run_suite(
                 )?;
             }
             write_png_svg(&out.join("push-envelopes"), &PushEnvelopeFigure { maps: &maps })?;
-            md
+            files
         }
     };
-    let (json, note) = COUNTERS.with(|cell| counters_report(&cell.borrow()));
-    let markdown = if note.is_empty() {
-        markdown
-    } else {
-        // the counters go beside the tables: into metrics.json and after the Markdown table
-        let path = out.join("metrics.json");
-        let mut v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&path)?).map_err(std::io::Error::other)?;
-        v["counters"] = json;
-        atomic_write(
-            &path,
-            serde_json::to_string_pretty(&v).expect("JSON serialises").as_bytes(),
-        )?;
-        let md = format!("{markdown}{note}");
-        atomic_write(&out.join("table.md"), md.as_bytes())?;
-        md
-    };
+    let markdown = files.write(out, &notes)?;
     Ok(SuiteOutput {
         markdown,
         wall_s: t0.elapsed().as_secs_f32(),
@@ -247,6 +246,7 @@ fn run_methods<T>(
     model: &RobotModel,
     opts: &EvalOptions,
     progress: SuiteProgress<'_>,
+    counters: &mut Counters,
     protocol: impl FnMut(
         &mut dyn locowm_adapter::Controller,
         RobotModel,
@@ -254,7 +254,7 @@ fn run_methods<T>(
         &mut dyn FnMut(usize, usize),
     ) -> Result<Vec<T>, EvalError>,
 ) -> Result<Vec<MethodTrials<T>>, SuiteError> {
-    Ok(run_each(loaded, model, opts, progress, protocol)?
+    Ok(run_each(loaded, model, opts, progress, counters, protocol)?
         .into_iter()
         .map(|(label, checkpoint, trials)| MethodTrials {
             label,
@@ -270,6 +270,7 @@ fn run_each<R>(
     model: &RobotModel,
     opts: &EvalOptions,
     progress: SuiteProgress<'_>,
+    counters: &mut Counters,
     mut protocol: impl FnMut(
         &mut dyn locowm_adapter::Controller,
         RobotModel,
@@ -295,25 +296,61 @@ fn run_each<R>(
             .map(|&(name, v)| (name, v - before.iter().find(|b| b.0 == name).map_or(0, |b| b.1)))
             .collect();
         if !delta.is_empty() {
-            COUNTERS.with(|cell| cell.borrow_mut().push((label.clone(), delta)));
+            counters.push((label.clone(), delta));
         }
         out.push((label, c.dir.display().to_string(), r));
     }
     Ok(out)
 }
 
-fn write_all<T: Serialize>(
-    out: &Path,
-    report: &Report<T>,
-    rows: serde_json::Value,
-    csv: &str,
-    md: &str,
-    tex: &str,
-) -> Result<(), std::io::Error> {
-    let json = serde_json::json!({"report": report, "aggregate": rows});
-    let text = serde_json::to_string_pretty(&json).expect("a report serialises");
-    atomic_write(&out.join("metrics.json"), text.as_bytes())?;
-    atomic_write(&out.join("metrics.csv"), csv.as_bytes())?;
-    atomic_write(&out.join("table.md"), md.as_bytes())?;
-    atomic_write(&out.join("table.tex"), tex.as_bytes())
+/// A suite's four files before the notes are added.
+struct Files {
+    json: serde_json::Value,
+    csv: String,
+    md: String,
+    tex: String,
+}
+
+impl Files {
+    fn new<T: Serialize>(report: &Report<T>, rows: serde_json::Value, csv: &str, md: &str, tex: &str) -> Self {
+        Self {
+            json: serde_json::json!({"report": report, "aggregate": rows}),
+            csv: csv.into(),
+            md: md.into(),
+            tex: tex.into(),
+        }
+    }
+
+    /// Adds the notes (budgets; counters when any controller counted something) and writes
+    /// `metrics.json`, `metrics.csv`, `table.md` and `table.tex`; returns the Markdown.
+    fn write(mut self, out: &Path, notes: &Notes) -> Result<String, std::io::Error> {
+        let budget = notes.budget_line();
+        self.json["budgets"] = notes
+            .budgets
+            .iter()
+            .map(|(l, b)| (l.clone(), serde_json::Value::from(b.as_str())))
+            .collect::<serde_json::Map<_, _>>()
+            .into();
+        let (counters, counters_md) = counters_report(&notes.counters);
+        if !notes.counters.is_empty() {
+            self.json["counters"] = counters;
+        }
+        let md = format!(
+            "{}
+{budget}
+{counters_md}",
+            self.md
+        );
+        let tex = format!(
+            "% {budget}
+{}",
+            self.tex
+        );
+        let text = serde_json::to_string_pretty(&self.json).expect("a report serialises");
+        atomic_write(&out.join("metrics.json"), text.as_bytes())?;
+        atomic_write(&out.join("metrics.csv"), self.csv.as_bytes())?;
+        atomic_write(&out.join("table.md"), md.as_bytes())?;
+        atomic_write(&out.join("table.tex"), tex.as_bytes())?;
+        Ok(md)
+    }
 }

@@ -400,6 +400,7 @@ fn issue_18_accel_suite_on_a_standing_robot() {
         label: "Stand still".into(),
         dir: dir.clone(),
         controller: Box::new(Stand),
+        manifest: None,
     }];
     let opts = EvalOptions {
         trials: 2,
@@ -458,6 +459,7 @@ fn issue_18_push_suite_on_a_standing_robot() {
         label: "Stand".into(),
         dir: dir.clone(),
         controller: Box::new(Stand),
+        manifest: None,
     }];
     let opts = EvalOptions {
         push: locowm_eval::push::PushSettings {
@@ -546,6 +548,58 @@ fn issue_20_deploy_sim_acts_as_the_eval_controller() {
             x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
             "tick {t}: {x:?} vs {y:?}"
         );
+    }
+}
+
+/// Issue 20: the flight record of a composed controller holds each tick's base action,
+/// forecast and residual, and they compose the executed action bit for bit.
+#[test]
+fn issue_20_flight_record_holds_the_parts() {
+    use locowm_adapter::ResidualController;
+    use locowm_eval::deploy_sim::{SimRobot, run_deploy_sim};
+    use locowm_sim::{EnvConfig, Go2wVecEnv};
+    use locowm_wm::WorldModel;
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let mut rng = Rng::seed_from_u64(6);
+    let base = Mlp::new(&MlpConfig::new(&[262, 32, 16]), &mut rng);
+    let wm = WorldModel::init(262, 16, &[32], 5, 9);
+    let adapter = Mlp::new(&MlpConfig::new(&[262 + 16 + 45, 32, 16]), &mut rng);
+    let mut rt = locowm_deploy::Runtime::new(
+        Box::new(ResidualController::new(base, wm, adapter)),
+        "locowm-shaped".into(),
+        locowm_deploy::RuntimeConfig::default(),
+    );
+    let cfg = EnvConfig {
+        episode_s: 1.0,
+        random_initial_episode_length: false,
+        ..EnvConfig::default()
+    };
+    let mut env = Go2wVecEnv::new(cfg, model, 1);
+    env.reset(3);
+    let path = tempdir("flight-parts").join("flight.mcap");
+    let mut rec = locowm_deploy::Recorder::create(&path, 0.02).unwrap();
+    let report = run_deploy_sim(&mut rt, &mut SimRobot::new(env), 60, Some(&mut rec));
+    assert_eq!(rec.finish().unwrap(), 60);
+    let bytes = std::fs::read(&path).unwrap();
+    let msgs: Vec<serde_json::Value> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| serde_json::from_slice(&m.unwrap().data).unwrap())
+        .collect();
+    assert_eq!(msgs.len(), 60);
+    let nums = |v: &serde_json::Value| -> Vec<f32> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap() as f32)
+            .collect()
+    };
+    for (t, m) in msgs.iter().enumerate() {
+        let (b, r, a) = (nums(&m["base_action"]), nums(&m["correction"]), report.actions[t]);
+        assert_eq!(nums(&m["forecast"]).len(), 45, "tick {t}");
+        assert!(r.iter().any(|&x| x != 0.0), "a random adapter corrects");
+        for k in 0..16 {
+            assert_eq!((b[k] + r[k]).to_bits(), a[k].to_bits(), "tick {t} action {k}");
+        }
     }
 }
 

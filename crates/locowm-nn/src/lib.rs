@@ -20,6 +20,7 @@ mod adam;
 mod checkpoint;
 mod error;
 mod gaussian;
+mod matvec;
 mod mlp;
 mod normalizer;
 mod par;
@@ -29,7 +30,8 @@ pub use adam::{Adam, clip_grad_norm, grad_norm};
 pub use checkpoint::{FORMAT_VERSION, Tensor, TensorFile, atomic_write, check_meta};
 pub use error::NnError;
 pub use gaussian::{DiagGaussian, StdParam, kl_diag, standard_normal};
-pub use mlp::{JacobianWorkspace, Mlp, MlpConfig, MlpWorkspace};
+pub use matvec::{f16_bits, f16_to_f32};
+pub use mlp::{InferencePrecision, JacobianWorkspace, Mlp, MlpConfig, MlpWorkspace};
 pub use normalizer::EmpiricalNormalizer;
 pub use par::Parallelism;
 

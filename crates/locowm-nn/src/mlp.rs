@@ -62,6 +62,21 @@ pub struct Mlp {
     params: Vec<f32>,
     /// `(weight offset, bias offset)` into `params` for each layer.
     offsets: Vec<(usize, usize)>,
+    /// Each layer's weights rounded to IEEE half and packed for the batch-1 kernel
+    /// ([`InferencePrecision::F16`]), read by [`Mlp::forward_one`]; `None` in f32 mode.
+    half: Option<Vec<Vec<u16>>>,
+}
+
+/// What [`Mlp::forward_one`] reads its weights from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InferencePrecision {
+    /// The f32 parameters (bit for bit what training wrote).
+    #[default]
+    F32,
+    /// The weights rounded to IEEE half (biases and arithmetic stay f32): half the bytes per
+    /// control step, so a deploy tick's three networks fit one core's L2 cache.
+    F16,
 }
 
 /// Scratch for batched forward and backward passes, sized once for a maximum batch.
@@ -146,6 +161,7 @@ impl Mlp {
             sizes: config.sizes.clone(),
             params,
             offsets,
+            half: None,
         }
     }
 
@@ -164,6 +180,7 @@ impl Mlp {
             sizes: sizes.to_vec(),
             params,
             offsets,
+            half: None,
         })
     }
 
@@ -187,8 +204,10 @@ impl Mlp {
     pub fn params(&self) -> &[f32] {
         &self.params
     }
-    /// All parameters, flat and mutable (for an optimiser).
+    /// All parameters, flat and mutable (for an optimiser). Returns the network to
+    /// [`InferencePrecision::F32`], as a half copy would go stale.
     pub fn params_mut(&mut self) -> &mut [f32] {
+        self.half = None;
         &mut self.params
     }
     /// Layer `l`'s weight `[out, in]` (row-major) and bias `[out]`.
@@ -197,8 +216,9 @@ impl Mlp {
         let out = self.sizes[l + 1];
         (&self.params[wo..bo], &self.params[bo..bo + out])
     }
-    /// Mutable view of layer `l`'s weight and bias.
+    /// Mutable view of layer `l`'s weight and bias (returns the network to f32 inference).
     pub fn layer_mut(&mut self, l: usize) -> (&mut [f32], &mut [f32]) {
+        self.half = None;
         let (wo, bo) = self.offsets[l];
         let out = self.sizes[l + 1];
         let (w, b) = self.params[wo..bo + out].split_at_mut(bo - wo);
@@ -572,8 +592,45 @@ impl Mlp {
         }
     }
 
+    /// Sets what [`Mlp::forward_one`] reads its weights from. `F16` keeps a rounded copy
+    /// (ties to even) and fails when a weight is outside half's finite range (±65504),
+    /// naming the layer and index; the f32 parameters, batched passes and training are
+    /// untouched, and any write to the parameters returns the network to `F32`.
+    pub fn set_inference_precision(&mut self, p: InferencePrecision) -> Result<(), NnError> {
+        self.half = match p {
+            InferencePrecision::F32 => None,
+            InferencePrecision::F16 => {
+                for l in 0..self.num_layers() {
+                    let (w, _) = self.layer(l);
+                    if let Some(i) = w.iter().position(|v| !(v.abs() <= 65504.0)) {
+                        return Err(NnError::Config {
+                            what: format!("layer {l} weight {i}"),
+                            reason: format!("{} is outside half precision's finite range", w[i]),
+                        });
+                    }
+                }
+                Some(
+                    (0..self.num_layers())
+                        .map(|l| crate::matvec::pack_f16(self.layer(l).0, self.sizes[l + 1], self.sizes[l]))
+                        .collect(),
+                )
+            }
+        };
+        Ok(())
+    }
+
+    /// What [`Mlp::forward_one`] reads its weights from.
+    pub fn inference_precision(&self) -> InferencePrecision {
+        if self.half.is_some() {
+            InferencePrecision::F16
+        } else {
+            InferencePrecision::F32
+        }
+    }
+
     /// Batch-1 inference: allocation-free, single-threaded, and independent of faer's
-    /// blocking, so it is the path for per-step control. Uses `ws.acts` as scratch.
+    /// blocking, so it is the path for per-step control (with f32 or, after
+    /// [`Mlp::set_inference_precision`], half weights). Uses `ws.acts` as scratch.
     ///
     /// # Panics
     /// If `x.len() != input` or the workspace was built for another network.
@@ -587,7 +644,10 @@ impl Mlp {
             let (before, after) = ws.acts.split_at_mut(l);
             let input: &[f32] = if l == 0 { x } else { &before[l - 1][..fan_in] };
             let out = &mut after[0][..fan_out];
-            matvec_bias(out, w, input, b);
+            match &self.half {
+                None => crate::matvec::matvec_bias(out, w, input, b),
+                Some(h) => crate::matvec::matvec_bias_f16(out, &h[l], input, b),
+            }
             if l < last {
                 for v in out.iter_mut() {
                     *v = elu(*v);
@@ -780,47 +840,4 @@ fn rows_times_wt(out: &mut [f32], input: &[f32], w: &[f32], fan_in: usize, fp: f
         1.0f32,
         fp,
     );
-}
-
-/// `out = W·x + b` for a row-major `W` of shape `[out.len(), x.len()]`, with sixteen
-/// independent accumulators per row so LLVM can vectorise the dot products.
-fn matvec_bias(out: &mut [f32], w: &[f32], x: &[f32], b: &[f32]) {
-    pulp::Arch::new().dispatch(MatvecBias { out, w, x, b });
-}
-
-/// The body of [`matvec_bias`] as a `pulp::WithSimd` (compiled for the CPU's best
-/// instruction set; a closure was not inlined into the dispatch, see `activation.rs`).
-struct MatvecBias<'a> {
-    out: &'a mut [f32],
-    w: &'a [f32],
-    x: &'a [f32],
-    b: &'a [f32],
-}
-
-impl pulp::WithSimd for MatvecBias<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _: S) {
-        let Self { out, w, x, b } = self;
-        let n = x.len();
-        if n == 0 {
-            out.copy_from_slice(b);
-            return;
-        }
-        for ((o, row), bias) in out.iter_mut().zip(w.chunks_exact(n)).zip(b) {
-            let mut acc = [0.0f32; 16];
-            let (rc, rr) = row.split_at(n - n % 16);
-            let (xc, xr) = x.split_at(n - n % 16);
-            for (r16, x16) in rc.chunks_exact(16).zip(xc.chunks_exact(16)) {
-                for k in 0..16 {
-                    acc[k] += r16[k] * x16[k];
-                }
-            }
-            let mut s = 0.0f32;
-            for (r, xv) in rr.iter().zip(xr) {
-                s += r * xv;
-            }
-            *o = acc.iter().sum::<f32>() + s + bias;
-        }
-    }
 }

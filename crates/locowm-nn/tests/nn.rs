@@ -75,6 +75,41 @@ fn batch_one_path_matches_batched_forward() {
     }
 }
 
+/// Half-precision inference: the batch-1 pass reads the rounded weights (close to f32, not
+/// equal), batched passes and the parameters stay f32, a parameter write returns the network to
+/// f32, and a weight beyond half's range is refused by layer and index.
+#[test]
+fn half_precision_inference() {
+    use locowm_nn::InferencePrecision::{F16, F32};
+    let mut m = net(&[262, 512, 256, 128, 16], 4);
+    let x = inputs(262, 5);
+    let mut ws = m.workspace(1);
+    let exact = m.forward_one(&x, &mut ws).to_vec();
+    let params = m.params().to_vec();
+    assert_eq!(m.inference_precision(), F32);
+    m.set_inference_precision(F16).unwrap();
+    assert_eq!(m.inference_precision(), F16);
+    assert_eq!(m.params(), &params[..], "the f32 parameters are kept");
+    let half = m.forward_one(&x, &mut ws).to_vec();
+    let err = exact
+        .iter()
+        .zip(&half)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(err > 0.0 && err < 2e-3, "half-weight error {err}");
+    let batched = m.forward(&x, 1, &mut m.workspace(1), Parallelism::Seq).to_vec();
+    assert!(
+        batched.iter().zip(&exact).all(|(a, b)| (a - b).abs() < 1e-5),
+        "batched passes stay f32"
+    );
+    m.params_mut()[0] += 0.0;
+    assert_eq!(m.inference_precision(), F32, "a parameter write drops the half copy");
+    m.layer_mut(1).0[7] = 1e5;
+    let e = m.set_inference_precision(F16).unwrap_err().to_string();
+    assert!(e.contains("layer 1 weight 7") && e.contains("100000"), "{e}");
+    assert_eq!(m.inference_precision(), F32);
+}
+
 #[test]
 fn parallel_forward_and_backward_equal_sequential() {
     // two hidden layers, input gradients, and a batch that is no multiple of the backward's

@@ -112,3 +112,83 @@ pub fn train_e2e(
     };
     run_ppo(&dir, &mut runner, &mut hooks, &settings, &robot, progress)
 }
+
+/// Environment steps of a Stage-1 or End-to-End profile's whole run.
+pub fn env_steps(profile: &Profile) -> u64 {
+    profile.run.iterations * (profile.run.num_envs * profile.ppo.steps_per_env) as u64
+}
+
+/// Checks that End-to-End's profile (`e2e`, read from `origin`) gets exactly the Stage-1 and
+/// Stage-2 profiles' environment steps combined (issue 17: the baseline is not starved, and no
+/// richer either); the error names the iterations it should have.
+pub fn check_budget(
+    stage1: &Profile,
+    stage2: &crate::stage2::Stage2Profile,
+    e2e: &Profile,
+    origin: &str,
+) -> Result<(), TrainError> {
+    let want = env_steps(stage1) + crate::stage2::env_steps(stage2);
+    let got = env_steps(e2e);
+    if got == want {
+        return Ok(());
+    }
+    let per = (e2e.run.num_envs * e2e.ppo.steps_per_env) as u64;
+    let hint = if want.is_multiple_of(per) {
+        format!("{} iterations", want / per)
+    } else {
+        format!("a run.num_envs × ppo.steps_per_env that divides {want}")
+    };
+    Err(TrainError::config(
+        origin,
+        "run.iterations",
+        format!(
+            "End-to-End gets Stage 1's and Stage 2's environment steps combined ({} + {} = {want}), \
+             this profile gives {got}: it needs {hint}",
+            env_steps(stage1),
+            crate::stage2::env_steps(stage2)
+        ),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read(name: &str) -> String {
+        std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../configs")
+                .join(name),
+        )
+        .unwrap()
+    }
+
+    /// The committed quick and scale profiles add up; the smoke profiles do not and say how.
+    #[test]
+    fn e2e_budget_is_stage1_plus_stage2() {
+        for name in ["quick", "scale"] {
+            let s1 = Profile::from_toml_str(&read(&format!("stage1-{name}.toml")), "s1").unwrap();
+            let s2 = crate::stage2::Stage2Profile::from_toml_str(&read(&format!("stage2-{name}.toml")), "s2").unwrap();
+            let e = Profile::from_toml_str(&read(&format!("e2e-{name}.toml")), "e2e").unwrap();
+            check_budget(&s1, &s2, &e, "e2e").unwrap();
+        }
+        let s1 = Profile::from_toml_str(&read("stage1-smoke.toml"), "s1").unwrap();
+        let s2 = crate::stage2::Stage2Profile::from_toml_str(&read("stage2-smoke.toml"), "s2").unwrap();
+        let mut e = Profile::from_toml_str(&read("e2e-smoke.toml"), "e2e").unwrap();
+        e.run.iterations = 10;
+        let msg = check_budget(&s1, &s2, &e, "configs/e2e-smoke.toml")
+            .unwrap_err()
+            .to_string();
+        // 60 × 16 × 24 + 30 × 16 × 24 = 34,560 = 90 iterations of 16 × 24
+        assert!(
+            msg.contains("configs/e2e-smoke.toml") && msg.contains("run.iterations"),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("23040 + 11520 = 34560") && msg.contains("90 iterations"),
+            "{msg}"
+        );
+        e.run.iterations = 90;
+        check_budget(&s1, &s2, &e, "e2e").unwrap();
+    }
+}

@@ -482,6 +482,19 @@ pub fn train_stage2(
     // the frozen parts: from the Stage-1 checkpoint, or from this run's own copies on resume
     let source = if opts.resume { ckpt.clone() } else { s2.stage1.clone() };
     let frozen = CheckpointDir::open(&source, Verify::Manifest)?;
+    // the Stage-1 budget, for the tables: its own manifest's steps, or (on resume) what this
+    // run recorded of them
+    let mut stage1_env_steps = frozen
+        .manifest
+        .as_ref()
+        .and_then(|m| if opts.resume { m.stage1_env_steps } else { m.env_steps });
+    if stage1_env_steps.is_none() && opts.resume {
+        // a run started before the field existed: the Stage-1 checkpoint it names
+        stage1_env_steps = CheckpointDir::open(&s2.stage1, Verify::Manifest)
+            .ok()
+            .and_then(|c| c.manifest)
+            .and_then(|m| m.env_steps);
+    }
     let base = frozen.actor()?;
     let mut files = vec!["actor.safetensors"];
     files.extend(predictor_file(s2.variant));
@@ -498,6 +511,7 @@ pub fn train_stage2(
         opts,
         variant: s2.variant,
         frozen: frozen_bytes,
+        stage1_env_steps,
         progress,
     };
     match s2.variant {
@@ -525,6 +539,7 @@ struct Ctx<'a> {
     opts: &'a Stage2Options,
     variant: Variant,
     frozen: Vec<(&'static str, Vec<u8>)>,
+    stage1_env_steps: Option<u64>,
     progress: &'a mut dyn Progress,
 }
 
@@ -572,6 +587,7 @@ impl Ctx<'_> {
                 actor: Some(adapter_sizes),
                 critic: Some(critic_sizes),
                 stage1_run: p.stage2.as_ref().map(|s| s.stage1.display().to_string()),
+                stage1_env_steps: self.stage1_env_steps,
                 ..Manifest::default()
             },
             stop_after: self.opts.stop_after,

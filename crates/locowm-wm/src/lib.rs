@@ -297,6 +297,11 @@ impl SubstatePredictor for WorldModel {
         if let Some(n) = &self.input_norm {
             n.apply(&mut self.input);
         }
+        if batch == 1 && self.net.inference_precision() == locowm_nn::InferencePrecision::F16 {
+            // half weights, as `locowm_adapter::MlpController` takes them
+            out.copy_from_slice(self.net.forward_one(&self.input, &mut self.ws));
+            return;
+        }
         if self.ws.capacity() < batch {
             self.ws = self.net.workspace(batch);
         }
