@@ -1,9 +1,11 @@
 //! `cargo xtask eval --suite terrain|success|flat|accel|push --controller <dir> [--controller
 //! <label>=<dir> …] [--trials N] [--seed S] [--hold-s S] [--period-s S] [--push-trials N]
-//! [--push-directions N] [--push-duration-s S] [--push-forces F,F,…] [--no-verify] --out <dir>`:
+//! [--push-directions N] [--push-duration-s S] [--push-forces F,F,…] [--record <dir>
+//! [--record-trials K]] [--no-verify] --out <dir>`:
 //! one suite of locowm-eval on one or more controllers (`locowm_eval::suite::run_suite`),
 //! writing metrics.json, metrics.csv, table.md and table.tex (and, for accel and push, the
-//! figures as PNG and SVG).
+//! figures as PNG and SVG); `--record` adds a Foxglove replay (MCAP) of the first K trials
+//! (default 1) of every condition and method.
 
 use std::path::{Path, PathBuf};
 
@@ -74,6 +76,23 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     accel.validate().context("the accel options (--hold-s, --period-s)")?;
     push.validate()
         .context("the push options (--push-trials, --push-directions, --push-duration-s, --push-forces)")?;
+    let record_dir = flags.value("--record")?.map(PathBuf::from);
+    let record_trials: Option<usize> = flags.parsed("--record-trials")?;
+    let record = match (record_dir, record_trials) {
+        (None, Some(_)) => bail!("--record-trials only applies with --record <dir>"),
+        (None, None) => None,
+        (Some(dir), k) => {
+            let trials = k.unwrap_or(1);
+            if !(1..=16).contains(&trials) {
+                bail!("--record-trials must be 1..=16 (each is one file per condition and method), got {trials}");
+            }
+            Some(locowm_eval::record::RecordOptions {
+                dir,
+                trials,
+                label: String::new(),
+            })
+        }
+    };
     let verify = if flags.switch("--no-verify") {
         Verify::Skip
     } else {
@@ -86,6 +105,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         seed,
         accel,
         push,
+        record,
         ..defaults
     };
     let mut loaded = load_all(&controllers, verify)?;

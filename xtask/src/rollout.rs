@@ -6,14 +6,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use locowm_eval::record::{STATE_SCHEMA, state_message};
 use locowm_nn::Mlp;
 use locowm_sim::commands::CommandProfile;
 use locowm_sim::{
-    ACTIONS, Actuation, EnvConfig, Go2wVecEnv, JOINTS, PayloadConfig, Randomization, RobotModel, TerrainChoice,
-    default_urdf,
+    ACTIONS, Actuation, EnvConfig, Go2wVecEnv, PayloadConfig, Randomization, RobotModel, TerrainChoice, default_urdf,
 };
 use serde::Deserialize;
-use serde_json::json;
 
 use crate::Flags;
 
@@ -78,39 +77,6 @@ fn load(path: &Path) -> Result<Scenario> {
     }
     Ok(s)
 }
-
-const STATE_SCHEMA: &str = r#"{
-  "type": "object",
-  "title": "locowm.Go2wState",
-  "properties": {
-    "t": {"type": "number", "description": "seconds since the rollout started"},
-    "episode": {"type": "integer", "description": "episode index, from 0"},
-    "episode_end": {"type": ["string", "null"], "enum": ["terminated", "time_out", null],
-      "description": "set on the last step of an episode; the next message is the new episode's first state"},
-    "command": {"type": "array", "items": {"type": "number"}},
-    "reward": {"type": "number"},
-    "base": {"type": "object", "properties": {
-      "position": {"type": "array", "items": {"type": "number"}},
-      "orientation_xyzw": {"type": "array", "items": {"type": "number"}},
-      "linear_velocity": {"type": "array", "items": {"type": "number"}},
-      "angular_velocity": {"type": "array", "items": {"type": "number"}},
-      "linear_acceleration": {"type": "array", "items": {"type": "number"}}},
-      "required": ["position", "orientation_xyzw", "linear_velocity", "angular_velocity", "linear_acceleration"]},
-    "joints": {"type": "object", "properties": {
-      "names": {"type": "array", "items": {"type": "string"}},
-      "position": {"type": "array", "items": {"type": "number"}},
-      "velocity": {"type": "array", "items": {"type": "number"}},
-      "torque": {"type": "array", "items": {"type": "number"}}},
-      "required": ["names", "position", "velocity", "torque"]},
-    "wheel_contact_force": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
-    "payload": {"type": ["object", "null"], "properties": {
-      "position": {"type": "array", "items": {"type": "number"}},
-      "orientation_xyzw": {"type": "array", "items": {"type": "number"}},
-      "tipped": {"type": "boolean"}, "dropped": {"type": "boolean"}},
-      "required": ["position", "orientation_xyzw", "tipped", "dropped"]}
-  },
-  "required": ["t", "episode", "episode_end", "command", "reward", "base", "joints", "wheel_contact_force", "payload"]
-}"#;
 
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
@@ -190,28 +156,7 @@ pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathB
         } else {
             None
         };
-        let (pose, v, wv) = env.base_state(0);
-        let (q, qd) = env.joint_state(0);
-        let torques = &env_torques(&env);
-        let acc = env.base_acceleration(0);
-        let wheels: Vec<[f32; 3]> = env.wheel_forces(0).iter().map(|f| f.to_array()).collect();
-        let payload = env.payload_status(0).map(|p| {
-            json!({"position": p.pose.translation.to_array(), "orientation_xyzw": p.pose.rotation.to_array(),
-                   "tipped": p.tipped, "dropped": p.dropped})
-        });
-        let msg = json!({
-            "t": t + dt,
-            "episode": episode,
-            "episode_end": end,
-            "command": env.command(0),
-            "reward": reward,
-            "base": {"position": pose.translation.to_array(), "orientation_xyzw": pose.rotation.to_array(),
-                     "linear_velocity": v.to_array(), "angular_velocity": wv.to_array(),
-                     "linear_acceleration": acc.to_array()},
-            "joints": {"names": JOINTS, "position": q, "velocity": qd, "torque": torques},
-            "wheel_contact_force": wheels,
-            "payload": payload,
-        });
+        let msg = state_message(&env, 0, t + dt, episode, end, reward);
         let ns = ((k + 1) as f64 * dt as f64 * 1e9) as u64;
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
@@ -228,10 +173,6 @@ pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathB
     drop(w);
     locowm_nn::atomic_write(out, buf.get_ref())?;
     Ok((steps, out.to_path_buf()))
-}
-
-fn env_torques(env: &Go2wVecEnv) -> Vec<f32> {
-    env.last_torques(0).to_vec()
 }
 
 #[cfg(test)]

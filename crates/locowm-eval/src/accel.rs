@@ -199,6 +199,7 @@ pub fn run_accel(
         let dt = env.config().control_dt();
         env.set_command_profile(Some(command));
         env.reset(opts.seed);
+        let mut rec = crate::record::Recording::start(opts.record.as_ref(), "accel", &env, |_| profile.name().into())?;
         let steps = steps_of(profile);
         let settle = (s.settle_s / dt).round() as usize;
         let max_lag = (s.max_lag_s / dt).round() as usize;
@@ -222,6 +223,8 @@ pub fn run_accel(
             check_actions(&actions, step)?;
             let out = env.step(&actions);
             let tip_now: Vec<bool> = out.info.payload_tipped.to_vec();
+            rec.capture(&out);
+            rec.step(&env, (step + 1) as f32 * dt)?;
             for i in 0..n {
                 if step + 1 >= TIP_CHECK_FROM_STEP && tip_now[i] {
                     tipped[i] = true;
@@ -269,6 +272,7 @@ pub fn run_accel(
             progress(done_before + step + 1, total);
         }
         done_before += steps;
+        rec.finish()?;
         for i in 0..n {
             let st = tilt[i].stats();
             let (lag, lag_c) =

@@ -8,6 +8,7 @@
 //!   ideal tilt), and [`push`]: push recovery over a direction × force grid.
 //! - [`deploy_sim`]: the deploy runtime against the simulator, raw sensor frames only.
 //! - [`figures`]: the suites' figures in plotters (PNG and SVG) with a bundled font.
+//! - [`record`]: replay files of chosen trials for Foxglove (MCAP: transforms, scene, state).
 //! - [`report`]: aggregation and the tables (Markdown, LaTeX booktabs like the paper's
 //!   Table 1, CSV; JSON through serde).
 //! - [`suite`]: one suite on several controllers, written out (JSON, CSV, Markdown, LaTeX).
@@ -24,5 +25,6 @@ pub mod figures;
 pub mod metrics;
 pub mod protocol;
 pub mod push;
+pub mod record;
 pub mod report;
 pub mod suite;

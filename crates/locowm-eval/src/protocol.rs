@@ -40,6 +40,9 @@ pub struct EvalOptions {
     /// The push suite's grid and timing (its own trials per cell).
     #[serde(default)]
     pub push: crate::push::PushSettings,
+    /// Replay files of chosen trials (`eval --record`); not part of the results.
+    #[serde(skip)]
+    pub record: Option<crate::record::RecordOptions>,
 }
 
 impl Default for EvalOptions {
@@ -51,6 +54,7 @@ impl Default for EvalOptions {
             ramp_s: 2.5,
             accel: crate::accel::AccelSettings::default(),
             push: crate::push::PushSettings::default(),
+            record: None,
         }
     }
 }
@@ -171,6 +175,9 @@ pub enum EvalError {
         /// The value.
         value: f32,
     },
+    /// A replay file could not be written.
+    #[error("recording: {0}")]
+    Record(String),
     /// A speed or ramp that is not a finite number in range.
     #[error("{field}: {value} is out of range ({range})")]
     Option {
@@ -181,6 +188,18 @@ pub enum EvalError {
         /// What is allowed.
         range: &'static str,
     },
+}
+
+/// A terrain column as a file-name tag (`slope-1`, `bridge-4`).
+pub(crate) fn condition_tag(c: usize) -> String {
+    let (t, tier) = condition(c);
+    format!("{}-{tier}", t.to_lowercase())
+}
+
+impl From<crate::record::RecordError> for EvalError {
+    fn from(e: crate::record::RecordError) -> Self {
+        EvalError::Record(e.to_string())
+    }
 }
 
 /// A controller that emits NaN or ±∞ is broken, not lucky: the simulator would read such an
@@ -266,6 +285,14 @@ fn run_drive(
         ramp_s: opts.ramp_s,
     }));
     env.reset(opts.seed);
+    let suite = if gated { "terrain" } else { "flat" };
+    let mut rec = crate::record::Recording::start(opts.record.as_ref(), suite, &env, |i| {
+        if gated {
+            condition_tag(env.column(i))
+        } else {
+            "flat".into()
+        }
+    })?;
     let warmup = ((opts.ramp_s + LEVELING_SETTLE_S) / dt).round() as usize;
     let total = warmup + (LEVELING_MEASURE_S / dt).round() as usize;
     let mut actions = vec![0.0f32; n * locowm_sim::ACTIONS];
@@ -285,6 +312,8 @@ fn run_drive(
             done[i] = out.terminated[i] || out.truncated[i];
             tip_now[i] = out.info.payload_tipped[i];
         }
+        rec.capture(&out);
+        rec.step(&env, (step + 1) as f32 * dt)?;
         for i in 0..n {
             if !alive[i] {
                 continue;
@@ -320,6 +349,7 @@ fn run_drive(
         }
         progress(step + 1, total);
     }
+    rec.finish()?;
     Ok((0..n)
         .map(|i| {
             let a = &acc[i];
@@ -396,6 +426,8 @@ pub fn run_success(
     let (mut timed_out, mut dropped) = (vec![false; n], vec![false; n]);
     let mut remaining = n;
     let mut step = 0;
+    let mut rec =
+        crate::record::Recording::start(opts.record.as_ref(), "success", &env, |i| condition_tag(env.column(i)))?;
     while remaining > 0 && step < max_steps {
         controller.act(env.observations().0, n, &mut actions);
         check_actions(&actions, step)?;
@@ -404,6 +436,8 @@ pub fn run_success(
             timed_out[i] = out.terminated[i] || out.truncated[i];
             dropped[i] = out.info.payload_dropped[i];
         }
+        rec.capture(&out);
+        rec.step(&env, (step + 1) as f32 * dt)?;
         for i in 0..n {
             if result[i].is_some() {
                 continue;
@@ -449,6 +483,7 @@ pub fn run_success(
         step += 1;
         progress(n - remaining, n);
     }
+    rec.finish()?;
     Ok(result
         .into_iter()
         .enumerate()

@@ -171,6 +171,10 @@ pub fn run_push(
         );
     }
     env.reset(opts.seed);
+    let mut rec = crate::record::Recording::start(opts.record.as_ref(), "push", &env, |r| {
+        let (d, k) = cell(r);
+        format!("dir{:03.0}-{:.0}N", s.direction_deg(d), s.forces_n[k])
+    })?;
     let steps = (duration / dt).round() as usize;
     let mut actions = vec![0.0f32; n * locowm_spec::ACTIONS];
     let mut fell = vec![false; n];
@@ -184,11 +188,14 @@ pub fn run_push(
                 *t = true;
             }
         }
+        rec.capture(&out);
         for (i, f) in fell.iter_mut().enumerate() {
             *f |= env.fallen(i);
         }
+        rec.step(&env, (step + 1) as f32 * dt)?;
         progress(step + 1, steps);
     }
+    rec.finish()?;
     Ok((0..n)
         .map(|r| {
             let (d, k) = cell(r);

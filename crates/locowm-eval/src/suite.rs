@@ -283,7 +283,12 @@ fn run_each<R>(
         let label = c.label.clone();
         c.controller.reset();
         let before = c.controller.counters();
-        let r = protocol(c.controller.as_mut(), model.clone(), opts, &mut |done, total| {
+        // recordings are named by the method
+        let mut o = opts.clone();
+        if let Some(r) = &mut o.record {
+            r.label = label.clone();
+        }
+        let r = protocol(c.controller.as_mut(), model.clone(), &o, &mut |done, total| {
             progress(&label, done, total)
         })
         .map_err(|source| SuiteError::Protocol {

@@ -603,6 +603,119 @@ fn issue_20_flight_record_holds_the_parts() {
     }
 }
 
+/// Issue 18: `eval --record` writes one Foxglove replay per recorded trial — the scene once,
+/// every link's transform in its URDF parent's frame each step, the state channel — and the
+/// root's transform is the simulator's base pose at every step. With `LOCOWM_PYTHON_TESTS=1`
+/// Python's `mcap` reader checks the same file (bench/python/setup.sh installs it).
+#[test]
+fn issue_18_record_writes_foxglove_replays() {
+    use locowm_eval::record::RecordOptions;
+    let dir = tempdir("record");
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let opts = EvalOptions {
+        trials: 2,
+        record: Some(RecordOptions {
+            dir: dir.clone(),
+            trials: 1,
+            label: "Stand still".into(),
+        }),
+        ..EvalOptions::default()
+    };
+    let trials = run_success(&mut Stand, model.clone(), &opts, &mut |_, _| {}).unwrap();
+    assert_eq!(trials.len(), 32);
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    // the first trial of each of the 16 conditions, named by suite, method and condition
+    assert_eq!(files.len(), 16, "{files:?}");
+    let bridge = dir.join("success-Stand_still-bridge-100-trial0.mcap");
+    assert!(files.contains(&bridge), "{files:?}");
+    let bytes = std::fs::read(&bridge).unwrap();
+    let msgs: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap()).collect();
+    let schema = |topic: &str| {
+        msgs.iter()
+            .find(|m| m.channel.topic == topic)
+            .map(|m| m.channel.schema.as_ref().unwrap().name.clone())
+    };
+    assert_eq!(schema("/tf").as_deref(), Some("foxglove.FrameTransform"));
+    assert_eq!(schema("/scene").as_deref(), Some("foxglove.SceneUpdate"));
+    assert_eq!(schema("/locowm/state").as_deref(), Some("locowm.Go2wState"));
+    let env = locowm_sim::Go2wVecEnv::new(locowm_sim::EnvConfig::default(), model, 1);
+    let links = env.world(0).links().to_vec();
+    let root = links.iter().find(|l| l.parent.is_none()).unwrap().name.clone();
+    let json = |m: &mcap::Message| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap();
+    let scenes: Vec<_> = msgs.iter().filter(|m| m.channel.topic == "/scene").collect();
+    assert_eq!(scenes.len(), 1);
+    let ids: Vec<String> = json(scenes[0])["entities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["id"].as_str().unwrap().to_string())
+        .collect();
+    assert!(
+        ids.contains(&"terrain".into()) && ids.contains(&"payload".into()),
+        "{ids:?}"
+    );
+    assert_eq!(ids.len(), links.len() + 2);
+    // every step: one transform per link (its parent's frame) and the payload; the root's is
+    // the state message's base pose
+    let states: Vec<_> = msgs.iter().filter(|m| m.channel.topic == "/locowm/state").collect();
+    let tfs: Vec<_> = msgs.iter().filter(|m| m.channel.topic == "/tf").collect();
+    assert_eq!(tfs.len(), states.len() * (links.len() + 1));
+    assert!(states.len() > 100);
+    for (k, st) in states.iter().enumerate().step_by(37) {
+        let frame = &tfs[k * (links.len() + 1)..(k + 1) * (links.len() + 1)];
+        for (f, l) in frame.iter().zip(&links) {
+            let v = json(f);
+            assert_eq!(v["child_frame_id"], l.name.as_str());
+            let parent = l.parent.map_or("world", |p| links[p].name.as_str());
+            assert_eq!(v["parent_frame_id"], parent);
+            assert_eq!(f.log_time, st.log_time);
+        }
+        let base = json(frame[0]);
+        assert_eq!(base["child_frame_id"], root.as_str(), "the root first");
+        let s = json(st);
+        for (axis, want) in ["x", "y", "z"].iter().zip(s["base"]["position"].as_array().unwrap()) {
+            let got = base["translation"][axis].as_f64().unwrap();
+            assert!((got - want.as_f64().unwrap()).abs() < 2e-6, "{axis}: {got} vs {want}");
+        }
+    }
+    if std::env::var("LOCOWM_PYTHON_TESTS").as_deref() == Ok("1") {
+        let root_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let python = std::env::var("LOCOWM_PYTHON").unwrap_or_else(|_| {
+            let out = std::process::Command::new("bash")
+                .arg(root_dir.join("bench/python/setup.sh"))
+                .arg(root_dir.join("target/pyenv"))
+                .output()
+                .expect("running bench/python/setup.sh");
+            assert!(
+                out.status.success(),
+                "setup.sh: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            String::from_utf8_lossy(&out.stdout).trim().to_string()
+        });
+        let tree: Vec<(String, Option<String>)> = links
+            .iter()
+            .map(|l| (l.name.clone(), l.parent.map(|p| links[p].name.clone())))
+            .collect();
+        let out = std::process::Command::new(python)
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/replay_check.py"))
+            .arg(&bridge)
+            .arg(serde_json::to_string(&tree).unwrap())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success() && String::from_utf8_lossy(&out.stdout).starts_with("OK"),
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    } else {
+        eprintln!("skipped the Python reader: set LOCOWM_PYTHON_TESTS=1");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Issue 18: snapshots of the acceleration and push tables from synthetic results whose every
 /// value is known (`LOCOWM_UPDATE_SNAPSHOTS=1` rewrites them).
 #[test]

@@ -613,6 +613,11 @@ impl Go2wVecEnv {
         (&self.envs[i].physical, self.envs[i].world.mass())
     }
 
+    /// Environment `i`'s world (for viewers and recorders: links, their poses).
+    pub fn world(&self, i: usize) -> &World {
+        &self.envs[i].world
+    }
+
     /// Whether environment `i`'s base or a hip touched the ground (> 1 N) in its last step.
     /// Locomotion terminates on this; transport and evaluation do not, so they read it here.
     pub fn fallen(&self, i: usize) -> bool {

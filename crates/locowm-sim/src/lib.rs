@@ -26,9 +26,12 @@ pub use env::{
     lowpass_alpha,
 };
 pub use world::{
-    Actuation, Ground, PLATFORM_TOP_Z, PayloadConfig, PayloadRanges, PayloadStatus, PhysicalVariation, PhysicsConfig,
-    RobotModel, WheelShape, World,
+    Actuation, Ground, LinkInfo, LinkShape, PLATFORM_TOP_Z, PayloadConfig, PayloadRanges, PayloadStatus,
+    PhysicalVariation, PhysicsConfig, RobotModel, WheelShape, World,
 };
+
+/// rapier's pose, rotation and vector types, as the simulator's API returns them.
+pub use rapier3d::math::{Pose, Rotation, Vector};
 
 /// The shared widths, scales and orders (locowm-spec).
 pub use locowm_spec as spec;

@@ -36,6 +36,43 @@ impl Default for Actuation {
     }
 }
 
+/// A collision shape of a link, in the link's frame (for viewers; the simulator's own shapes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LinkShape {
+    /// A box with these half extents, m.
+    Cuboid {
+        /// Half extents along x, y, z.
+        half: [f32; 3],
+    },
+    /// A cylinder along the shape frame's y axis (parry's convention).
+    Cylinder {
+        /// Radius, m.
+        radius: f32,
+        /// Half height, m.
+        half_height: f32,
+    },
+    /// A sphere.
+    Ball {
+        /// Radius, m.
+        radius: f32,
+    },
+    /// Any other shape (not drawn).
+    Other,
+}
+
+/// One link of the simulated robot: its URDF name, its parent link (an index into
+/// [`World::links`]; `None` for the root), and its collision shapes with their poses in the
+/// link frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkInfo {
+    /// URDF link name (fixed links merged into their parents).
+    pub name: String,
+    /// Index of the parent link.
+    pub parent: Option<usize>,
+    /// Collision shapes, link frame.
+    pub shapes: Vec<(Pose, LinkShape)>,
+}
+
 /// Physics settings.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PhysicsConfig {
@@ -289,8 +326,11 @@ pub struct World {
     pub kd: [f32; 16],
     mass: f32,
     payload: Option<(RigidBodyHandle, PayloadConfig)>,
-    /// Every link body with its mass properties as loaded, for [`World::set_physical`].
+    /// Every link body with its mass properties as loaded, for [`World::set_physical`]; in
+    /// [`World::links`] order.
     nominal: Vec<(RigidBodyHandle, MassProperties)>,
+    /// Every link's name, parent and collision shapes.
+    links: Vec<LinkInfo>,
     /// Reused displacement buffer, so a reset inside `step` allocates nothing.
     disp: Vec<f32>,
 }
@@ -382,6 +422,45 @@ impl World {
                 (l.body, bodies[l.body].mass_properties().local_mprops)
             })
             .collect();
+        let links: Vec<LinkInfo> = link_names
+            .iter()
+            .enumerate()
+            .map(|(li, name)| {
+                let parent = robot
+                    .joints
+                    .iter()
+                    .find(|j| &j.child.link == name)
+                    .and_then(|j| link_names.iter().position(|n| *n == j.parent.link));
+                let shapes = handles.links[li]
+                    .colliders
+                    .iter()
+                    .map(|c| {
+                        let col = &colliders[c.handle];
+                        let sh = col.shape();
+                        let kind = if let Some(b) = sh.as_cuboid() {
+                            LinkShape::Cuboid {
+                                half: b.half_extents.to_array(),
+                            }
+                        } else if let Some(cy) = sh.as_cylinder() {
+                            LinkShape::Cylinder {
+                                radius: cy.radius,
+                                half_height: cy.half_height,
+                            }
+                        } else if let Some(b) = sh.as_ball() {
+                            LinkShape::Ball { radius: b.radius }
+                        } else {
+                            LinkShape::Other
+                        };
+                        (col.position_wrt_parent().copied().unwrap_or(Pose::IDENTITY), kind)
+                    })
+                    .collect();
+                LinkInfo {
+                    name: name.clone(),
+                    parent,
+                    shapes,
+                }
+            })
+            .collect();
         let mut body_colliders = Vec::new();
         for (li, name) in link_names.iter().enumerate() {
             let slot = if name == &model.root {
@@ -448,6 +527,7 @@ impl World {
             mass,
             payload: None,
             nominal,
+            links,
             disp: Vec::new(),
         };
         w.configure_motors();
@@ -747,6 +827,17 @@ impl World {
             &(),
             &(),
         );
+    }
+
+    /// The robot's links: names, parents and collision shapes (index = position here).
+    pub fn links(&self) -> &[LinkInfo] {
+        &self.links
+    }
+
+    /// Each link's pose in the world, in [`World::links`] order, into `out`.
+    pub fn link_poses(&self, out: &mut Vec<Pose>) {
+        out.clear();
+        out.extend(self.nominal.iter().map(|(h, _)| *self.bodies[*h].position()));
     }
 
     /// Base pose (link frame) in the world.

@@ -279,3 +279,48 @@ fn spec_joint_limits_are_the_urdfs() {
         }
     }
 }
+
+/// Issue 18: the links a viewer draws — one tree rooted at the base (every parent chain ends
+/// there), the root's pose is the base pose, a child keeps its URDF offset from its parent at
+/// the default pose, and the wheels are cylinders of the URDF's radius.
+#[test]
+fn links_form_the_urdf_tree_with_their_shapes() {
+    use locowm_sim::LinkShape;
+    let mut w = standing_world();
+    for _ in 0..20 {
+        w.step();
+    }
+    let links = w.links().to_vec();
+    let roots: Vec<_> = links.iter().filter(|l| l.parent.is_none()).collect();
+    assert_eq!(roots.len(), 1);
+    assert_eq!(roots[0].name, "base");
+    for l in &links {
+        let (mut at, mut hops) = (l, 0);
+        while let Some(p) = at.parent {
+            at = &links[p];
+            hops += 1;
+            assert!(hops < links.len(), "a cycle at {}", l.name);
+        }
+        assert_eq!(at.name, "base");
+    }
+    let mut poses = Vec::new();
+    w.link_poses(&mut poses);
+    assert_eq!(poses.len(), links.len());
+    let root = links.iter().position(|l| l.parent.is_none()).unwrap();
+    assert_eq!(poses[root], w.base_pose());
+    // FL_hip's joint sits at the URDF's (0.1934, 0.0465, 0) from the base: the offset turns with
+    // the base but keeps its length
+    let hip = links.iter().position(|l| l.name == "FL_hip").unwrap();
+    assert_eq!(links[hip].parent, Some(root));
+    let d = (poses[hip].translation - poses[root].translation).length();
+    assert!((d - (0.1934f32.powi(2) + 0.0465f32.powi(2)).sqrt()).abs() < 1e-3, "{d}");
+    let wheel = links.iter().find(|l| l.name == "FL_foot").unwrap();
+    assert!(
+        wheel
+            .shapes
+            .iter()
+            .any(|(_, s)| matches!(s, LinkShape::Cylinder { radius, .. } if (radius - 0.086).abs() < 0.01)),
+        "{:?}",
+        wheel.shapes
+    );
+}
