@@ -76,12 +76,15 @@ commands:
                       validation.csv), in Rust with a bundled font
   eval --suite terrain|success|flat|accel|push --controller <dir> [--controller <label>=<dir> ...]
        [--trials N] [--seed S] [--hold-s S] [--period-s S] [--push-trials N]
-       [--push-directions N] [--push-duration-s S] [--push-forces F,F,...] [--no-verify] --out <dir>
+       [--push-directions N] [--push-duration-s S] [--push-forces F,F,...] [--record <dir>
+       [--record-trials K]] [--no-verify] --out <dir>
                       terrain leveling (16 evaluation lanes), payload success (success
                       track), the flat-ground ramp drive, acceleration compensation (speed
                       steps and a triangle wave) or push recovery (directions x forces), for
                       each controller; writes metrics.json, metrics.csv, table.md, a LaTeX
-                      booktabs table.tex, and for accel/push the figures (PNG and SVG)
+                      booktabs table.tex, and for accel/push the figures (PNG and SVG);
+                      --record adds one Foxglove MCAP replay per recorded trial (the first K,
+                      default 1, of every condition): link transforms, scene, state
   deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap]
                       the deploy runtime (observation from raw sensor frames, the action
                       path, the watchdog) against the simulator at 50 Hz; a scenario TOML
@@ -91,10 +94,12 @@ commands:
                       the WM-QP baseline's checkpoint: the Stage-1 actor and world model
                       (copied, sha256 in the manifest) and wmqp.toml (the profile's QP
                       weights and budgets, the joint limits from the URDF)
-  reproduce-tables [--trials N] [--out results] [--train [--config FILE]]
+  reproduce-tables [--trials N] [--out results] [--train [--profile scale|quick]]
                       every eval suite (terrain, success, flat, accel, push) on every committed checkpoint
                       in assets/checkpoints/ (one column per method); --train first trains (or
-                      resumes) Stage 1 (quick profile) in runs/reproduce-stage1, End-to-End in
+                      resumes), from configs/{stage1,stage2,e2e}-<profile>.toml (default scale,
+                      the committed checkpoints' profiles; End-to-End's budget is checked to be
+                      Stage 1's plus Stage 2's), Stage 1 in runs/reproduce-stage1, End-to-End in
                       runs/reproduce-e2e, and React, Recon and LocoWM on that Stage-1 policy in
                       runs/reproduce-<variant>, and evaluates those instead
   train-wm --run <dir> --out <dir> [--iterations N] [--envs N] [--action-noise STD] [--replay K] [--epochs E] [--minibatches M] [--lr-end LR] [--seed S] [--balance] [--fresh [--normalize-input]]

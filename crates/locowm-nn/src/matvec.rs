@@ -187,27 +187,12 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// The kernel before the eight-row version: one row at a time, the same order.
+    /// W·x + b in f64, the plain way.
     fn reference(out: &mut [f32], w: &[f32], x: &[f32], b: &[f32]) {
         let n = x.len();
-        if n == 0 {
-            out.copy_from_slice(b);
-            return;
-        }
-        for ((o, row), bias) in out.iter_mut().zip(w.chunks_exact(n)).zip(b) {
-            let mut acc = [0.0f32; 16];
-            let (rc, rr) = row.split_at(n - n % 16);
-            let (xc, xr) = x.split_at(n - n % 16);
-            for (r16, x16) in rc.chunks_exact(16).zip(xc.chunks_exact(16)) {
-                for k in 0..16 {
-                    acc[k] += r16[k] * x16[k];
-                }
-            }
-            let mut s = 0.0f32;
-            for (r, xv) in rr.iter().zip(xr) {
-                s += r * xv;
-            }
-            *o = acc.iter().sum::<f32>() + s + bias;
+        for (i, o) in out.iter_mut().enumerate() {
+            let dot: f64 = (0..n).map(|k| f64::from(w[i * n + k]) * f64::from(x[k])).sum();
+            *o = (dot + f64::from(b[i])) as f32;
         }
     }
 
@@ -221,8 +206,8 @@ mod tests {
             .all(|(p, q)| (p - q).abs() <= 1e-5 * (1.0 + q.abs()))
     }
 
-    /// The one-row reference (to rounding), for widths with and without a tail and row counts
-    /// with and without a remainder group, and the same bits on a second call.
+    /// W·x + b (to f32 rounding) for widths with and without a 16-lane tail, and the same bits
+    /// on a second call.
     #[test]
     fn kernel_computes_w_x_plus_b() {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
