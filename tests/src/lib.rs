@@ -56,6 +56,20 @@ pub mod layering {
             &["faer"],
         ),
         (
+            "locowm-bench",
+            &[
+                "locowm-nn",
+                "locowm-ppo",
+                "locowm-sim",
+                "locowm-wm",
+                "locowm-adapter",
+                "locowm-eval",
+                "locowm-deploy",
+                "locowm-train",
+            ],
+            &[],
+        ),
+        (
             "locowm-train",
             &[
                 "locowm-sim",

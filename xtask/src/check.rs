@@ -49,7 +49,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let root = crate::paths::root();
     let mut returns = Vec::new();
     for seed in 0..SEEDS {
-        let (r, _) = crate::bench::pendulum_return(seed, PENDULUM_STEPS)?;
+        let (r, _) = locowm_bench::pendulum_return(seed, PENDULUM_STEPS, &mut crate::progress::iterations_bar())?;
         eprintln!("pendulum seed {seed}: {r:.1}");
         returns.push(format!("{r:.1}"));
     }

@@ -57,3 +57,18 @@ impl Progress for Bars {
         }
     }
 }
+
+/// A `(done, total, message)` callback over an "iterations" bar made on the first call and
+/// cleared when `done` reaches `total` (a new bar follows for the next run).
+pub(crate) fn iterations_bar() -> impl FnMut(u64, u64, &str) + Send {
+    let mut current: Option<indicatif::ProgressBar> = None;
+    move |done, total, msg| {
+        let b = current.get_or_insert_with(|| bar(total, 0, "iterations"));
+        b.set_position(done);
+        b.set_message(msg.to_string());
+        if done >= total {
+            b.finish_and_clear();
+            current = None;
+        }
+    }
+}
