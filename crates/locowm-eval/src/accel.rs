@@ -211,6 +211,7 @@ pub fn run_accel(
         let mut gtan: Vec<Vec<f32>> = vec![Vec::with_capacity(steps); n];
         let mut v_prev = vec![f32::NAN; n];
         let mut tipped = vec![false; n];
+        let mut tip_now = vec![false; n];
         let mut fell = vec![false; n];
         let mut slide_ref: Vec<Option<[f32; 2]>> = vec![None; n];
         let mut slide = vec![0.0f32; n];
@@ -222,7 +223,7 @@ pub fn run_accel(
             controller.act(env.observations().0, n, &mut actions);
             check_actions(&actions, step)?;
             let out = env.step(&actions);
-            let tip_now: Vec<bool> = out.info.payload_tipped.to_vec();
+            tip_now.copy_from_slice(&out.info.payload_tipped);
             rec.capture(&out);
             rec.step(&env, (step + 1) as f32 * dt)?;
             for i in 0..n {

@@ -31,8 +31,9 @@ fn points(table: &LogTable, x: &str, y: &str) -> Vec<(f64, f64)> {
     }
 }
 
-/// Draws `stem.png` and `stem.svg`: mean return, episode length, the substate models'
-/// held-out R², action std, learning rate, and (with `validation`, the run's
+/// Draws `stem.png` and `stem.svg`: mean return, episode length, the stage's own panel (Stage
+/// 1: the substate models' held-out R²; Stage 2: the residual's RMS), action std, learning rate,
+/// and (with `validation`, the run's
 /// `validation.csv`) the validation tracking error with the selected iteration marked, each
 /// against the iteration. Non-finite values are left out.
 pub fn learning_curve(table: &LogTable, validation: Option<&LogTable>, stem: &Path) -> Result<(), TrainError> {
@@ -54,20 +55,6 @@ pub fn learning_curve(table: &LogTable, validation: Option<&LogTable>, stem: &Pa
             mark: None,
         },
         Panel {
-            title: "substate models: held-out R² (clipped at −0.2)",
-            series: vec![
-                (
-                    points(table, it, "wm_r2_gravity_h5"),
-                    "world model, 5-step gravity",
-                    BLUE,
-                ),
-                (points(table, it, "recon_r2_gravity"), "Recon, current gravity", RED),
-            ],
-            clip: Some((-0.2, 1.0)),
-            log: false,
-            mark: None,
-        },
-        Panel {
             title: "action std",
             series: vec![(points(table, it, "action_std"), "", BLUE)],
             clip: None,
@@ -82,6 +69,37 @@ pub fn learning_curve(table: &LogTable, validation: Option<&LogTable>, stem: &Pa
             mark: None,
         },
     ];
+    // the stage's own panel: Stage 1's substate models, Stage 2's residual, none for End-to-End
+    if table.column("wm_r2_gravity_h5").is_some() {
+        panels.insert(
+            2,
+            Panel {
+                title: "substate models: held-out R² (clipped at −0.2)",
+                series: vec![
+                    (
+                        points(table, it, "wm_r2_gravity_h5"),
+                        "world model, 5-step gravity",
+                        BLUE,
+                    ),
+                    (points(table, it, "recon_r2_gravity"), "Recon, current gravity", RED),
+                ],
+                clip: Some((-0.2, 1.0)),
+                log: false,
+                mark: None,
+            },
+        );
+    } else if table.column("residual_rms").is_some() {
+        panels.insert(
+            2,
+            Panel {
+                title: "adapter: residual RMS (raw action units)",
+                series: vec![(points(table, it, "residual_rms"), "", BLUE)],
+                clip: None,
+                log: false,
+                mark: None,
+            },
+        );
+    }
     if let Some(v) = validation {
         let pts = points(v, it, "e_track_mean");
         let falls = v.column("falls").unwrap_or_default();
