@@ -50,6 +50,9 @@ pub enum SimError {
         /// What is wrong.
         reason: String,
     },
+    /// A saved simulator state that does not fit this simulator (another robot or terrain).
+    #[error("simulator state: {0}")]
+    State(String),
 }
 
 /// The workspace root whose `assets/` the binaries read, and how it was found: the

@@ -36,6 +36,37 @@ impl Default for Actuation {
     }
 }
 
+/// Radius of the ball that stands in for the height field inside a [`WorldState`].
+const GROUND_PLACEHOLDER_RADIUS: f32 = 1e-3;
+
+/// One world's physics state ([`World::snapshot`], [`World::restore`]): every body, collider
+/// and joint, the islands, the broad phase and the narrow phase (contact manifolds with their
+/// warm-start impulses), and what `set_physical` and `set_payload` change. serde, so a caller
+/// picks the encoding.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct WorldState {
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    multibody_joints: MultibodyJointSet,
+    impulse_joints: ImpulseJointSet,
+    islands: IslandManager,
+    broad_phase: DefaultBroadPhase,
+    narrow_phase: NarrowPhase,
+    kp: [f32; 16],
+    kd: [f32; 16],
+    mass: f32,
+    payload: Option<(RigidBodyHandle, PayloadConfig)>,
+}
+
+impl std::fmt::Debug for WorldState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WorldState")
+            .field("bodies", &self.bodies.len())
+            .field("colliders", &self.colliders.len())
+            .finish_non_exhaustive()
+    }
+}
+
 /// A collision shape of a link, in the link's frame (for viewers; the simulator's own shapes).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum LinkShape {
@@ -827,6 +858,103 @@ impl World {
             &(),
             &(),
         );
+    }
+
+    /// The height-field colliders (the shared ground), by handle.
+    fn height_field_colliders(&self) -> Vec<ColliderHandle> {
+        self.colliders
+            .iter()
+            .filter(|(_, c)| c.user_data == GROUND_TAG && c.shape().as_heightfield().is_some())
+            .map(|(h, _)| h)
+            .collect()
+    }
+
+    /// The world's physics state, for a bit-identical resume ([`WorldState`]). The shared
+    /// height field is left out: for the copy it is swapped for a placeholder and back, which
+    /// marks the ground collider changed for the next step. A run takes its snapshots whether
+    /// or not it is later resumed, so the interrupted and the uninterrupted run make that same
+    /// step (`world_snapshot_restore_is_bit_identical`).
+    pub fn snapshot(&mut self) -> WorldState {
+        let ground = self.height_field_colliders();
+        let mut fields = Vec::with_capacity(ground.len());
+        for &h in &ground {
+            let c = self.colliders.get_mut(h).expect("a live handle");
+            fields.push(c.shared_shape().clone());
+            c.set_shape(SharedShape::ball(GROUND_PLACEHOLDER_RADIUS));
+        }
+        let state = WorldState {
+            bodies: self.bodies.clone(),
+            colliders: self.colliders.clone(),
+            multibody_joints: self.multibody_joints.clone(),
+            impulse_joints: self.impulse_joints.clone(),
+            islands: self.islands.clone(),
+            broad_phase: self.broad_phase.clone(),
+            narrow_phase: self.narrow_phase.clone(),
+            kp: self.kp,
+            kd: self.kd,
+            mass: self.mass,
+            payload: self.payload.clone(),
+        };
+        for (&h, shape) in ground.iter().zip(fields) {
+            self.colliders.get_mut(h).expect("a live handle").set_shape(shape);
+        }
+        state
+    }
+
+    /// Restores a [`World::snapshot`] into this world, which must have been built from the
+    /// same robot, ground and physics settings: the ground's height field stays this world's
+    /// (the caller checks that the terrain is the same; a different set of bodies or ground
+    /// colliders is refused here).
+    pub fn restore(&mut self, state: WorldState) -> Result<(), SimError> {
+        let ground: Vec<(ColliderHandle, SharedShape)> = self
+            .height_field_colliders()
+            .into_iter()
+            .map(|h| (h, self.colliders[h].shared_shape().clone()))
+            .collect();
+        let WorldState {
+            bodies,
+            mut colliders,
+            multibody_joints,
+            impulse_joints,
+            islands,
+            broad_phase,
+            narrow_phase,
+            kp,
+            kd,
+            mass,
+            payload,
+        } = state;
+        for (h, shape) in ground {
+            let placeholder = colliders.get(h).is_some_and(|c| {
+                c.user_data == GROUND_TAG
+                    && c.shape()
+                        .as_ball()
+                        .is_some_and(|b| b.radius == GROUND_PLACEHOLDER_RADIUS)
+            });
+            if !placeholder {
+                return Err(SimError::State(
+                    "the snapshot's ground colliders are not this world's (another terrain or robot)".into(),
+                ));
+            }
+            colliders.get_mut(h).expect("checked").set_shape(shape);
+        }
+        if bodies.len() != self.bodies.len() || !bodies.contains(self.root) {
+            return Err(SimError::State("the snapshot's bodies are not this robot's".into()));
+        }
+        self.bodies = bodies;
+        self.colliders = colliders;
+        self.multibody_joints = multibody_joints;
+        self.impulse_joints = impulse_joints;
+        self.islands = islands;
+        self.broad_phase = broad_phase;
+        self.narrow_phase = narrow_phase;
+        self.kp = kp;
+        self.kd = kd;
+        self.mass = mass;
+        self.payload = payload;
+        // the pipeline holds only scratch space; a fresh one steps as the old would
+        self.pipeline = PhysicsPipeline::new();
+        Ok(())
     }
 
     /// The robot's links: names, parents and collision shapes (index = position here).

@@ -324,3 +324,61 @@ fn links_form_the_urdf_tree_with_their_shapes() {
         wheel.shapes
     );
 }
+
+/// Issue 19, item 1 (the physics part): a world restored from a snapshot steps bit for bit as
+/// the world it was taken from, contacts, warm starts and all; the snapshot leaves the shared
+/// height field out, is the same when taken twice, and does not restore into another robot.
+#[test]
+fn world_snapshot_restore_is_bit_identical() {
+    let mut a = standing_world();
+    let mut targets = locowm_sim::Actuation::default().q0;
+    let drive = |k: usize, t: &mut [f32; 16]| {
+        t[12] = 5.0 * (k as f32 * 0.1).sin();
+        t[13] = 5.0 * (k as f32 * 0.1).sin();
+        t[1] = 0.8 + 0.2 * (k as f32 * 0.05).cos();
+    };
+    for k in 0..60 {
+        drive(k, &mut targets);
+        a.set_targets(&targets);
+        a.step();
+    }
+    let snap = a.snapshot();
+    let json = serde_json::to_string(&snap).unwrap();
+    assert_eq!(
+        json,
+        serde_json::to_string(&a.snapshot()).unwrap(),
+        "a second snapshot states the same"
+    );
+    assert!(
+        json.len() < 1_000_000,
+        "the height field is left out: {} bytes",
+        json.len()
+    );
+    let mut b = standing_world();
+    b.restore(serde_json::from_str(&json).unwrap()).unwrap();
+    for k in 60..260 {
+        drive(k, &mut targets);
+        a.set_targets(&targets);
+        b.set_targets(&targets);
+        a.step();
+        b.step();
+        let bits = |w: &World| {
+            let (q, qd) = w.joint_state();
+            let p = w.base_pose();
+            (
+                p.translation.to_array().map(f32::to_bits),
+                q.map(f32::to_bits),
+                qd.map(f32::to_bits),
+            )
+        };
+        assert_eq!(bits(&a), bits(&b), "step {k}");
+    }
+    // a world with another set of bodies (here, a payload) refuses it, naming the mismatch
+    let mut with_payload = standing_world();
+    with_payload.add_payload(&locowm_sim::PayloadConfig::default());
+    let e = standing_world()
+        .restore(with_payload.snapshot())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("simulator state") && e.contains("bodies"), "{e}");
+}
