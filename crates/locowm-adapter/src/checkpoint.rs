@@ -121,6 +121,10 @@ pub struct Selection {
     pub e_track_mean: f32,
     /// Mean tracking RMS per speed, m/s.
     pub e_track_per_speed: Vec<f32>,
+    /// The training task's deterministic episode return, when the rule is the task return
+    /// (the score then; higher is better).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task_return: Option<f32>,
 }
 
 /// Held-out R² over the last 50 rollouts of a polish phase, each measured before training
@@ -176,8 +180,9 @@ pub struct PolishPhaseRecord {
 pub struct PolishRecord {
     /// Phase by phase.
     pub phases: Vec<PolishPhaseRecord>,
-    /// Wall time of all phases, s.
-    #[serde(default)]
+    /// Wall time of all phases, s, in manifests written before session 11; now `None`, so that
+    /// a manifest is the same for two runs of one seed (the time is printed instead).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wall_s: Option<f32>,
 }
 

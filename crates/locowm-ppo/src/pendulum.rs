@@ -112,7 +112,7 @@ impl VecEnv for Pendulum {
 }
 
 impl EnvSnapshot for Pendulum {
-    fn snapshot(&self) -> Vec<u8> {
+    fn snapshot(&mut self) -> Vec<u8> {
         let mut b = Vec::new();
         for i in 0..self.theta.len() {
             b.extend(self.theta[i].to_le_bytes());

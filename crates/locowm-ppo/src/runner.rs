@@ -283,8 +283,8 @@ impl Checkpoint for crate::MlpActorCritic {
 /// An environment whose full state can be saved, so that a resumed run continues
 /// bit-identically. Environments that cannot are restarted from a fresh seed on resume.
 pub trait EnvSnapshot {
-    /// The complete state as bytes.
-    fn snapshot(&self) -> Vec<u8>;
+    /// The complete state as bytes (`&mut`: taking it may borrow parts out and back).
+    fn snapshot(&mut self) -> Vec<u8>;
     /// Restores a snapshot; the error says what did not match.
     fn restore(&mut self, bytes: &[u8]) -> Result<(), crate::SnapshotError>;
 }
@@ -297,7 +297,7 @@ impl<E: VecEnv + EnvSnapshot, A: ActorCritic + Checkpoint> OnPolicyRunner<E, A> 
     /// Writes the whole training state atomically: networks and optimiser to `path`
     /// (safetensors), the environment snapshot to `path.env`, episode trackers to
     /// `path.episodes.json`.
-    pub fn save(&self, path: &Path) -> Result<(), NnError> {
+    pub fn save(&mut self, path: &Path) -> Result<(), NnError> {
         let mut f = TensorFile::default();
         f.metadata.insert("format".into(), "locowm-ppo-checkpoint".into());
         f.metadata

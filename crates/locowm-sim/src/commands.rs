@@ -6,7 +6,7 @@ use rand::Rng;
 use crate::config::Task;
 
 /// Sampled ranges and curriculum state of one environment's command.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CommandSampler {
     /// Full ranges `[min, max]` of (vx, vy, ωz).
     pub ranges: [[f32; 2]; 3],

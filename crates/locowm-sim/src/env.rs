@@ -13,7 +13,8 @@ use crate::commands::{CommandProfile, CommandSampler};
 use crate::config::{EnvConfig, Task, TerrainChoice};
 use crate::rewards::{RewardInputs, RewardTerm};
 use crate::terrain::{HeightMap, TerrainGrid};
-use crate::world::{Actuation, Ground, PhysicalVariation, PhysicsConfig, RobotModel, World};
+use crate::SimError;
+use crate::world::{Actuation, Ground, PhysicalVariation, PhysicsConfig, RobotModel, World, WorldState};
 
 type EnvRng = rand_pcg::Pcg64Mcg;
 
@@ -30,7 +31,7 @@ const G: f32 = 9.81;
 pub use locowm_spec::lowpass_alpha;
 
 /// A frame-history buffer: `HISTORY` frames of `dim` values, oldest first.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 struct History {
     dim: usize,
     data: Vec<f32>,
@@ -73,7 +74,7 @@ struct TerrainSetup {
 }
 
 /// Where an environment spawns and its terrain-curriculum state.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 struct Origin {
     row: usize,
     col: usize,
@@ -99,7 +100,7 @@ pub struct PushEvent {
 }
 
 /// One finished episode's per-term reward sums.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FinishedEpisode {
     /// Environment index.
     pub env: usize,
@@ -652,6 +653,287 @@ impl Go2wVecEnv {
         e.observe(&ctx, true);
         self.obs[i * POLICY_OBS..(i + 1) * POLICY_OBS].copy_from_slice(&self.envs[i].obs);
         self.critic[i * cd..(i + 1) * cd].copy_from_slice(&self.envs[i].critic);
+    }
+
+    /// The complete state, for a restore that continues bit for bit (see [`VecEnvState`]).
+    /// Takes `&mut self` because each world's height field is swapped out and back while its
+    /// physics is copied; nothing observable changes.
+    pub fn snapshot(&mut self) -> VecEnvState {
+        VecEnvState {
+            config: toml::to_string(&self.cfg).expect("a configuration serialises"),
+            seed: self.seed,
+            envs: self.envs.iter_mut().map(Env::state).collect(),
+            finished: self.info.finished.clone(),
+            nonfinite_resets: self.info.nonfinite_resets,
+            nonfinite_total: self.info.nonfinite_total,
+        }
+    }
+
+    /// Restores a [`Go2wVecEnv::snapshot`] of an environment built from the same
+    /// configuration and robot, with as many robots. A state that does not fit is refused,
+    /// naming what differs, before any environment changes — except a robot whose own physics
+    /// does not fit (another robot model), which leaves the robots before it restored:
+    /// rebuild the environment after that error.
+    pub fn restore(&mut self, state: VecEnvState) -> Result<(), SimError> {
+        let cfg = toml::to_string(&self.cfg).expect("a configuration serialises");
+        if state.config != cfg {
+            let parse = |t: &str| t.parse::<toml::Table>().unwrap_or_default();
+            let (a, b) = (parse(&state.config), parse(&cfg));
+            let field = b
+                .keys()
+                .chain(a.keys())
+                .find(|k| a.get(*k) != b.get(*k))
+                .cloned()
+                .unwrap_or_else(|| "?".into());
+            return Err(SimError::State(format!(
+                "taken under another environment configuration (first difference: env.{field})"
+            )));
+        }
+        if state.envs.len() != self.envs.len() {
+            return Err(SimError::State(format!(
+                "holds {} robots, this environment has {}",
+                state.envs.len(),
+                self.envs.len()
+            )));
+        }
+        for (i, (e, s)) in self.envs.iter().zip(&state.envs).enumerate() {
+            e.check_state(i, s)?;
+        }
+        for (i, (e, s)) in self.envs.iter_mut().zip(state.envs).enumerate() {
+            e.set_state(i, s)?;
+        }
+        self.seed = state.seed;
+        self.gather();
+        self.info.finished = state.finished;
+        self.info.nonfinite_resets = state.nonfinite_resets;
+        self.info.nonfinite_total = state.nonfinite_total;
+        Ok(())
+    }
+}
+
+/// The complete state of a [`Go2wVecEnv`] between two steps: every robot's physics
+/// ([`WorldState`]), random stream, episode and curriculum state, observation histories and
+/// last outputs, and what the last step reported. [`Go2wVecEnv::restore`] into an environment
+/// built from the same configuration, robot and robot count continues bit for bit as the
+/// original would have. serde, so the caller picks the encoding; the terrain's height field is
+/// not in it (it is rebuilt from the configuration).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct VecEnvState {
+    /// The configuration it was taken under, as TOML (a restore into another is refused).
+    config: String,
+    seed: u64,
+    envs: Vec<EnvState>,
+    finished: Vec<FinishedEpisode>,
+    nonfinite_resets: u64,
+    nonfinite_total: u64,
+}
+
+impl VecEnvState {
+    /// Robots in the state.
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+}
+
+/// [`EnvState::readings`]' parts: [`Readings`]' fields in order, with their widths.
+const READINGS: [(&str, usize); 6] = [
+    ("command", 3),
+    ("ang_vel", 3),
+    ("gravity", 3),
+    ("joint_pos_rel", ACTIONS),
+    ("joint_vel", ACTIONS),
+    ("last_action", ACTIONS),
+];
+
+/// One environment's part of a [`VecEnvState`]: [`Env`] field by field, with the world as its
+/// snapshot and the spec's types as plain values.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct EnvState {
+    world: WorldState,
+    rng: EnvRng,
+    origin: Origin,
+    step: u32,
+    episode_steps: u32,
+    filtered: [f32; 16],
+    action: [f32; 16],
+    prev_action: [f32; 16],
+    delay: usize,
+    target_line: [[f32; 16]; 4],
+    applied: [f32; 16],
+    command: [f32; 3],
+    sampled_command: [f32; 3],
+    next_resample: u32,
+    sampler: CommandSampler,
+    profile: Option<CommandProfile>,
+    push: Option<PushEvent>,
+    payload_flags: (bool, bool),
+    wrench: ([f32; 3], [f32; 3]),
+    next_push: u32,
+    ideal_acc: [f32; 2],
+    lin_acc_w: [f32; 3],
+    joint_acc: [f32; 16],
+    torques: [f32; 16],
+    term_sums: [f32; RewardTerm::ALL.len()],
+    pobs: Vec<f32>,
+    cobs: Vec<f32>,
+    readings: [Vec<f32>; 6],
+    h_acc: History,
+    h_ideal: History,
+    obs: Vec<f32>,
+    critic: Vec<f32>,
+    wm_target: [f32; 9],
+    reward: f32,
+    terminated: bool,
+    truncated: bool,
+    finished: Option<FinishedEpisode>,
+    nonfinite: bool,
+    fell: bool,
+    physical: PhysicalVariation,
+}
+
+impl Env {
+    fn state(&mut self) -> EnvState {
+        let r = &self.readings;
+        EnvState {
+            world: self.world.snapshot(),
+            rng: self.rng.clone(),
+            origin: self.origin,
+            step: self.step,
+            episode_steps: self.episode_steps,
+            filtered: self.filtered.filtered,
+            action: self.action,
+            prev_action: self.prev_action,
+            delay: self.delay,
+            target_line: self.target_line,
+            applied: self.applied,
+            command: self.command,
+            sampled_command: self.sampled_command,
+            next_resample: self.next_resample,
+            sampler: self.sampler.clone(),
+            profile: self.profile.clone(),
+            push: self.push,
+            payload_flags: self.payload_flags,
+            wrench: (self.wrench.0.to_array(), self.wrench.1.to_array()),
+            next_push: self.next_push,
+            ideal_acc: self.ideal_acc,
+            lin_acc_w: self.lin_acc_w.to_array(),
+            joint_acc: self.joint_acc,
+            torques: self.torques,
+            term_sums: self.term_sums,
+            pobs: self.pobs.as_slice().to_vec(),
+            cobs: self.cobs.as_slice().to_vec(),
+            readings: [
+                r.command.to_vec(),
+                r.ang_vel.to_vec(),
+                r.gravity.to_vec(),
+                r.joint_pos_rel.to_vec(),
+                r.joint_vel.to_vec(),
+                r.last_action.to_vec(),
+            ],
+            h_acc: self.h_acc.clone(),
+            h_ideal: self.h_ideal.clone(),
+            obs: self.obs.clone(),
+            critic: self.critic.clone(),
+            wm_target: self.wm_target,
+            reward: self.reward,
+            terminated: self.terminated,
+            truncated: self.truncated,
+            finished: self.finished.clone(),
+            nonfinite: self.nonfinite,
+            fell: self.fell,
+            physical: self.physical.clone(),
+        }
+    }
+
+    /// Checks that `s` fits this environment (every width and range), naming environment `i`.
+    fn check_state(&self, i: usize, s: &EnvState) -> Result<(), SimError> {
+        let bad = |what: String| Err(SimError::State(format!("environment {i}: {what}")));
+        if s.pobs.len() != POLICY_OBS || s.cobs.len() != POLICY_OBS {
+            return bad(format!(
+                "policy observation history of {} and {} values, not {POLICY_OBS}",
+                s.pobs.len(),
+                s.cobs.len()
+            ));
+        }
+        for (k, (name, want)) in READINGS.iter().enumerate() {
+            if s.readings[k].len() != *want {
+                return bad(format!("readings.{name}: expected {want} values, got {}", s.readings[k].len()));
+            }
+        }
+        if s.obs.len() != self.obs.len() || s.critic.len() != self.critic.len() {
+            return bad("observation of the wrong width (another task?)".into());
+        }
+        if s.h_acc.dim != self.h_acc.dim
+            || s.h_acc.data.len() != self.h_acc.data.len()
+            || s.h_ideal.dim != self.h_ideal.dim
+            || s.h_ideal.data.len() != self.h_ideal.data.len()
+        {
+            return bad("acceleration history of the wrong length".into());
+        }
+        if s.delay >= s.target_line.len() {
+            return bad(format!("actuator delay {} out of range", s.delay));
+        }
+        Ok(())
+    }
+
+    /// Sets this environment to `s`, which [`Env::check_state`] accepted; `i` names it in
+    /// errors (the world's restore checks its own fit before it changes anything).
+    fn set_state(&mut self, i: usize, s: EnvState) -> Result<(), SimError> {
+        let bad = |what: &str| SimError::State(format!("environment {i}: {what}"));
+        let checked = "checked by check_state";
+        let pobs = PolicyObs::from_slice(&s.pobs).expect(checked);
+        let cobs = PolicyObs::from_slice(&s.cobs).expect(checked);
+        let a3 = |k: usize| -> [f32; 3] { s.readings[k].as_slice().try_into().expect(checked) };
+        let a16 = |k: usize| -> [f32; 16] { s.readings[k].as_slice().try_into().expect(checked) };
+        let readings = Readings {
+            command: a3(0),
+            ang_vel: a3(1),
+            gravity: a3(2),
+            joint_pos_rel: a16(3),
+            joint_vel: a16(4),
+            last_action: a16(5),
+        };
+        self.world.restore(s.world).map_err(|e| bad(&e.to_string()))?;
+        self.rng = s.rng;
+        self.origin = s.origin;
+        self.step = s.step;
+        self.episode_steps = s.episode_steps;
+        self.filtered = locowm_spec::ActionPath { filtered: s.filtered };
+        self.action = s.action;
+        self.prev_action = s.prev_action;
+        self.delay = s.delay;
+        self.target_line = s.target_line;
+        self.applied = s.applied;
+        self.command = s.command;
+        self.sampled_command = s.sampled_command;
+        self.next_resample = s.next_resample;
+        self.sampler = s.sampler;
+        self.profile = s.profile;
+        self.push = s.push;
+        self.payload_flags = s.payload_flags;
+        self.wrench = (Vector::from_array(s.wrench.0), Vector::from_array(s.wrench.1));
+        self.next_push = s.next_push;
+        self.ideal_acc = s.ideal_acc;
+        self.lin_acc_w = Vector::from_array(s.lin_acc_w);
+        self.joint_acc = s.joint_acc;
+        self.torques = s.torques;
+        self.term_sums = s.term_sums;
+        self.pobs = pobs;
+        self.cobs = cobs;
+        self.readings = readings;
+        self.h_acc = s.h_acc;
+        self.h_ideal = s.h_ideal;
+        self.obs = s.obs;
+        self.critic = s.critic;
+        self.wm_target = s.wm_target;
+        self.reward = s.reward;
+        self.terminated = s.terminated;
+        self.truncated = s.truncated;
+        self.finished = s.finished;
+        self.nonfinite = s.nonfinite;
+        self.fell = s.fell;
+        self.physical = s.physical;
+        Ok(())
     }
 }
 

@@ -22,12 +22,13 @@ mod world;
 pub use config::{EnvConfig, Randomization, Task, TerrainChoice};
 pub use env::{
     ACTIONS, BaseKinematics, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY,
-    IDEAL_GRAVITY_DEAD_BAND, IDEAL_GRAVITY_GAIN, POLICY_OBS, PushEvent, SCAN_POINTS, StepInfo, StepOutput, WM_TARGET,
+    IDEAL_GRAVITY_DEAD_BAND, IDEAL_GRAVITY_GAIN, POLICY_OBS, PushEvent, SCAN_POINTS, StepInfo, StepOutput, VecEnvState,
+    WM_TARGET,
     lowpass_alpha,
 };
 pub use world::{
     Actuation, Ground, LinkInfo, LinkShape, PLATFORM_TOP_Z, PayloadConfig, PayloadRanges, PayloadStatus,
-    PhysicalVariation, PhysicsConfig, RobotModel, WheelShape, World,
+    PhysicalVariation, PhysicsConfig, RobotModel, WheelShape, World, WorldState,
 };
 
 /// rapier's pose, rotation and vector types, as the simulator's API returns them.

@@ -160,7 +160,7 @@ impl Default for PhysicsConfig {
 }
 
 /// A startup variation of the robot's physical parameters, see [`World::set_physical`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PhysicalVariation {
     /// Added to the base mass, kg.
     pub base_mass_delta: f32,

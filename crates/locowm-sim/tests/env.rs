@@ -375,3 +375,63 @@ fn issue_19_assets_resolve_at_run_time() {
     }
     assert_eq!(locowm_sim::default_urdf(), root.join("assets/go2w.urdf"));
 }
+
+/// Issue 19, item 1: `Go2wVecEnv::snapshot` mid-episode (full randomisation, pushes, the
+/// rough Stage-1 grid with its curriculum, a payload), through an encoding, restored into a
+/// freshly built environment, continues bit for bit — observations, rewards, terminations and
+/// finished episodes over a few hundred steps with resets in them. A state that does not fit
+/// (another robot count, another configuration, a torn history) is refused, naming it.
+#[test]
+fn issue_19_vec_env_snapshot_restore_is_bit_identical() {
+    let cfg = EnvConfig {
+        terrain: TerrainChoice::Stage1,
+        payload: Some(locowm_sim::PayloadConfig::default()),
+        episode_s: 2.0,
+        ..Default::default()
+    };
+    let mut a = Go2wVecEnv::new(cfg.clone(), model(), 3);
+    a.reset(11);
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+    let mut act = move || -> Vec<f32> { (0..48).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
+    for _ in 0..70 {
+        a.step(&act());
+    }
+    let json = serde_json::to_string(&a.snapshot()).unwrap();
+    let mut b = Go2wVecEnv::new(cfg.clone(), model(), 3);
+    b.reset(999); // everything must come from the state
+    b.restore(serde_json::from_str(&json).unwrap()).unwrap();
+    assert_eq!(a.observations().0, b.observations().0);
+    let mut finished = 0;
+    for k in 0..300 {
+        let actions = act();
+        let bits = |e: &mut Go2wVecEnv| {
+            let out = e.step(&actions);
+            let mut v: Vec<u32> = out.obs.iter().chain(out.critic_obs).chain(out.reward).map(|x| x.to_bits()).collect();
+            v.extend(out.terminated.iter().chain(out.truncated).map(|&t| u32::from(t)));
+            v.extend(out.info.finished.iter().flat_map(|f| f.term_sums.map(f32::to_bits)));
+            (v, out.info.finished.len())
+        };
+        let (va, n) = bits(&mut a);
+        assert!(va == bits(&mut b).0, "step {k} after the restore differs");
+        finished += n;
+    }
+    assert!(finished >= 3, "no episode ended in the comparison ({finished})");
+    let state = a.snapshot();
+    assert_eq!(state.num_envs(), 3);
+    let e = Go2wVecEnv::new(cfg.clone(), model(), 2).restore(state.clone()).unwrap_err().to_string();
+    assert!(e.contains("simulator state") && e.contains("3 robots"), "{e}");
+    let other = EnvConfig {
+        terrain: TerrainChoice::Flat,
+        ..cfg.clone()
+    };
+    let e = Go2wVecEnv::new(other, model(), 3).restore(state).unwrap_err().to_string();
+    assert!(e.contains("env.terrain"), "{e}");
+    // a history of the wrong width, as a hand-edited or truncated file would carry
+    // (edited as text: a serde_json::Value would round the 128-bit random state)
+    let at = json.match_indices("\"pobs\":[").nth(1).unwrap().0 + "\"pobs\":[".len();
+    let comma = at + json[at..].find(',').unwrap();
+    let torn = format!("{}{}", &json[..at], &json[comma + 1..]);
+    let torn: locowm_sim::VecEnvState = serde_json::from_str(&torn).unwrap();
+    let e = Go2wVecEnv::new(cfg, model(), 3).restore(torn).unwrap_err().to_string();
+    assert!(e.contains("environment 1") && e.contains("policy observation"), "{e}");
+}

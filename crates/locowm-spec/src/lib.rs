@@ -163,6 +163,14 @@ pub mod obs {
             &self.data
         }
 
+        /// An observation with these values (a saved state); `None` unless there are exactly
+        /// [`POLICY_OBS`](super::POLICY_OBS) of them.
+        pub fn from_slice(values: &[f32]) -> Option<Self> {
+            Some(Self {
+                data: values.try_into().ok()?,
+            })
+        }
+
         /// Pushes one tick's frame: every history shifts by one frame (or, when `fresh`, every
         /// frame becomes this one, as at an episode's start). `noise(amplitude)` draws each
         /// value's training noise, term by term and component by component in layout order;

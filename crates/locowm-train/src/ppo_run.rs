@@ -7,18 +7,23 @@ use std::path::{Path, PathBuf};
 
 use locowm_adapter::Controller;
 use locowm_adapter::checkpoint::{Manifest, Selection};
-use locowm_eval::protocol::{EvalOptions, run_flat};
+use locowm_eval::protocol::{EvalOptions, run_flat, run_task_return};
 use locowm_ppo::{ActorCritic, Checkpoint, IterationLog, OnPolicyRunner};
 use locowm_sim::RobotModel;
 
-use crate::error::TrainError;
+use crate::error::{IoContext, TrainError};
 use crate::log::{Cell, CsvLog, LogTable, write_log_mcap};
-use crate::profile::SelectConfig;
+use crate::profile::{SelectConfig, SelectRule};
 use crate::progress::Progress;
 use crate::run_dir::{BEST, CHECKPOINT, RunDir, git_revision};
 use crate::sim_env::{SimEnv, SimStepInfo};
 
+/// The log columns that measure wall-clock time: the only ones in which a killed and resumed
+/// run may differ from an uninterrupted one of the same seed and thread count (issue 19).
+pub const WALL_CLOCK_COLUMNS: [&str; 4] = ["collect_s", "learn_s", "samples_per_s", "wm_s"];
+
 /// The log columns every PPO run writes, before a stage's own.
+
 pub const PPO_COLUMNS: [&str; 15] = [
     "iteration",
     "env_steps",
@@ -89,9 +94,26 @@ pub struct LoopSettings {
     pub config_toml: String,
     /// What the manifests record besides the files (method, widths, revision are filled in).
     pub manifest: Manifest,
-    /// Stop after this many iterations in this process without writing anything more, as a
-    /// killed run would (fault injection for the resume tests); `None` runs to the end.
-    pub stop_after: Option<u64>,
+    /// Cut the run short as a kill would (fault injection for the resume tests); `None` runs
+    /// to the end.
+    pub stop_after: Option<Interrupt>,
+}
+
+/// Where a run is cut short as a `kill -9` would cut it, for the kill-and-resume tests.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Interrupt {
+    /// After this many iterations in this process, between two iterations, with nothing more
+    /// written.
+    AfterIterations(u64),
+    /// In the checkpoint write at this iteration: the state files are in `checkpoint.new/`,
+    /// its manifest is not, and nothing else is written (what a kill during the write leaves).
+    InCheckpointWrite(u64),
+}
+
+impl From<u64> for Interrupt {
+    fn from(n: u64) -> Self {
+        Self::AfterIterations(n)
+    }
 }
 
 /// How the loop ended.
@@ -143,9 +165,30 @@ pub fn validate(ctl: &mut dyn Controller, model: &RobotModel, sel: &SelectConfig
     })
 }
 
-/// The rule `best/` is kept by, in words (recorded in its manifest).
+/// The flat-tracking rule `best/` is kept by, in words (recorded in its manifest).
 pub const SELECTION_RULE: &str =
     "lowest mean flat-ground tracking RMS over select.speeds with no fall, checked at every checkpoint";
+/// The task-return rule, in words.
+pub const TASK_RETURN_RULE: &str = "highest deterministic training-task return of the mean policy \
+     (select.task_robots robots × select.task_steps steps from select.seed), checked every select.every iterations";
+
+impl SelectRule {
+    /// The rule in words, as manifests record it.
+    pub fn words(self) -> &'static str {
+        match self {
+            Self::FlatTracking => SELECTION_RULE,
+            Self::TaskReturn => TASK_RETURN_RULE,
+        }
+    }
+
+    /// Whether `score` beats `best` (tracking RMS: lower; return: higher).
+    pub fn better(self, score: f32, best: f32) -> bool {
+        match self {
+            Self::FlatTracking => score < best,
+            Self::TaskReturn => score > best,
+        }
+    }
+}
 
 /// Runs `runner` to `settings.iterations` in `dir`, resuming its log if the runner was
 /// resumed (its `iteration` > 0).
@@ -177,11 +220,17 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
             keep.map(|n| n + 1),
         )?)
     };
-    let mut best = if resumed { best_score(&dir.path(BEST))? } else { None };
+    let mut best = if resumed {
+        best_score(&dir.path(BEST), settings.select.rule)?
+    } else {
+        None
+    };
     let started = runner.iteration;
     progress.begin("iterations", settings.iterations, runner.iteration);
     while runner.iteration < settings.iterations {
-        if settings.stop_after.is_some_and(|k| runner.iteration - started >= k) {
+        if let Some(Interrupt::AfterIterations(k)) = settings.stop_after
+            && runner.iteration - started >= k
+        {
             progress.end();
             return Ok(outcome(dir, runner, Some(runner.iteration), best.is_some()));
         }
@@ -215,12 +264,29 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
         csv.flush()?;
         let table = LogTable::read(csv.path())?;
         write_log_mcap(&table, &dir.path("log.mcap"))?;
-        dir.commit(CHECKPOINT, |d| {
+        let at = runner.iteration;
+        let mut fill = |d: &Path| {
             runner.save(&d.join(STATE_FILE))?;
             let mut files: Vec<String> = STATE_FILES.iter().map(|s| s.to_string()).collect();
             files.extend(hooks.write_files(runner, d, true)?);
             Ok((manifest(settings, runner, None), files))
-        })?;
+        };
+        if settings.stop_after == Some(Interrupt::InCheckpointWrite(at)) {
+            let new = dir.path(&format!("{CHECKPOINT}.new"));
+            std::fs::create_dir_all(&new).at(&new)?;
+            fill(&new)?;
+            progress.end();
+            return Ok(outcome(dir, runner, Some(runner.iteration), best.is_some()));
+        }
+        dir.commit(CHECKPOINT, fill)?;
+        if sel.keep_every.is_some_and(|k| runner.iteration.is_multiple_of(k)) {
+            let name = snapshot_name(runner.iteration);
+            dir.commit(&name, |d| {
+                crate::run_dir::write(&d.join("config.toml"), settings.config_toml.as_bytes())?;
+                let files = hooks.write_files(runner, d, false)?;
+                Ok((manifest(settings, runner, None), files))
+            })?;
+        }
         progress.say(&hooks.checkpoint_line(runner, &log));
         progress.say(&log.term_table());
         if let Some(val) = val.as_mut() {
@@ -229,30 +295,55 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
             row.extend(v.per_speed.iter().map(|&e| Cell::from(e)));
             val.append(&row)?;
             val.flush()?;
-            // a NaN score never passes
-            let better = v.falls == 0 && v.score.is_finite() && best.is_none_or(|b| v.score < b);
             progress.say(&format!(
-                "validation (flat, speeds {:?}): tracking RMS {:.3} m/s, {} fall(s){}",
-                sel.speeds,
-                v.score,
-                v.falls,
-                if better { " — new best, written to best/" } else { "" }
+                "validation (flat, speeds {:?}): tracking RMS {:.3} m/s, {} fall(s)",
+                sel.speeds, v.score, v.falls,
             ));
-            if better {
+            // the rule's score at this checkpoint, if it is measured here; a NaN never passes
+            let score = match sel.rule {
+                SelectRule::FlatTracking => (v.falls == 0).then_some(v.score),
+                SelectRule::TaskReturn => {
+                    let due = sel.every.is_none_or(|k| runner.iteration.is_multiple_of(k))
+                        || runner.iteration == settings.iterations;
+                    if due {
+                        let r = run_task_return(
+                            hooks.controller(runner).as_mut(),
+                            model.clone(),
+                            runner.env.inner.config(),
+                            sel.task_robots,
+                            sel.task_steps,
+                            sel.seed,
+                            &mut |_, _| {},
+                        )?;
+                        progress.say(&format!(
+                            "task return ({} robots × {} steps, seed {}): {:.3} over {} episodes",
+                            sel.task_robots, sel.task_steps, sel.seed, r.episode_return, r.episodes
+                        ));
+                        Some(r.episode_return)
+                    } else {
+                        None
+                    }
+                }
+            }
+            .filter(|s| s.is_finite());
+            let better = score.is_some_and(|s| best.is_none_or(|b| sel.rule.better(s, b)));
+            if let (true, Some(s)) = (better, score) {
+                progress.say("new best, written to best/");
                 let selection = Selection {
-                    rule: SELECTION_RULE.into(),
+                    rule: sel.rule.words().into(),
                     speeds: sel.speeds.clone(),
                     trials: sel.trials,
                     seed: sel.seed,
                     e_track_mean: v.score,
                     e_track_per_speed: v.per_speed.clone(),
+                    task_return: (sel.rule == SelectRule::TaskReturn).then_some(s),
                 };
                 dir.commit(BEST, |d| {
                     crate::run_dir::write(&d.join("config.toml"), settings.config_toml.as_bytes())?;
                     let files = hooks.write_files(runner, d, false)?;
                     Ok((manifest(settings, runner, Some(selection)), files))
                 })?;
-                best = Some(v.score);
+                best = Some(s);
             }
         }
         let validation = val.as_ref().map(|v| LogTable::read(v.path())).transpose()?;
@@ -260,6 +351,11 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
     }
     progress.end();
     Ok(outcome(dir, runner, None, best.is_some()))
+}
+
+/// The run-directory name of the policy kept at `iteration` by `select.keep_every`.
+pub fn snapshot_name(iteration: u64) -> String {
+    format!("snapshots/it{iteration:04}")
 }
 
 fn outcome<A: ActorCritic>(
@@ -328,13 +424,20 @@ fn check_finite<A: ActorCritic>(
 }
 
 /// The validation score recorded in `dir/manifest.json`, if a selected policy exists.
-pub fn best_score(dir: &Path) -> Result<Option<f32>, TrainError> {
+pub fn best_score(dir: &Path, rule: SelectRule) -> Result<Option<f32>, TrainError> {
     if !dir.join(Manifest::FILE).is_file() {
         return Ok(None);
     }
     let m = Manifest::read(dir)?;
+    let file = dir.join(Manifest::FILE);
     let s = m
         .selection
-        .ok_or_else(|| TrainError::run_dir(&dir.join(Manifest::FILE), "selection: missing in a best/ manifest"))?;
-    Ok(Some(s.e_track_mean))
+        .ok_or_else(|| TrainError::run_dir(&file, "selection: missing in a best/ manifest"))?;
+    match rule {
+        SelectRule::FlatTracking => Ok(Some(s.e_track_mean)),
+        SelectRule::TaskReturn => s
+            .task_return
+            .map(Some)
+            .ok_or_else(|| TrainError::run_dir(&file, "selection.task_return: missing, but select.rule is task-return")),
+    }
 }

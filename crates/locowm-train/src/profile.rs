@@ -145,6 +145,58 @@ pub struct SelectConfig {
     /// Seed of the validation drives (the evaluation suites use seed 1).
     #[serde(default = "validation_seed")]
     pub seed: u64,
+    /// Also keep the deployable policy of every checkpoint whose iteration is a multiple of
+    /// this (itself a multiple of `run.save_every`) under `snapshots/it<NNNN>/`,
+    /// manifest-verified like `best/`, for a selection made after the run (`cargo xtask
+    /// task-return`). `None` (the default) keeps none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keep_every: Option<u64>,
+    /// What `best/` keeps: the flat-ground tracking (the default) or the training task's return.
+    #[serde(default, skip_serializing_if = "SelectRule::is_default")]
+    pub rule: SelectRule,
+    /// `rule = "task-return"`: robots and control steps of the deterministic return, from
+    /// `seed` (the flat-ground validation is still drawn and logged at every checkpoint).
+    #[serde(default = "task_robots", skip_serializing_if = "is_task_robots")]
+    pub task_robots: usize,
+    /// See `task_robots`.
+    #[serde(default = "task_steps", skip_serializing_if = "is_task_steps")]
+    pub task_steps: usize,
+    /// `rule = "task-return"`: measured at the checkpoints whose iteration is a multiple of
+    /// this (and the last); `None`: every checkpoint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub every: Option<u64>,
+}
+
+/// The score `best/` is kept by.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SelectRule {
+    /// Lowest mean flat-ground tracking RMS over `speeds`, no fall (Stage 1's rule).
+    #[default]
+    FlatTracking,
+    /// Highest deterministic return of the mean policy on the run's own training task
+    /// (`task_robots` × `task_steps` from `seed`), as `cargo xtask task-return` measures it:
+    /// Stage 2's objective, which flat tracking is not.
+    TaskReturn,
+}
+
+impl SelectRule {
+    fn is_default(&self) -> bool {
+        *self == Self::FlatTracking
+    }
+}
+
+fn task_robots() -> usize {
+    64
+}
+fn is_task_robots(n: &usize) -> bool {
+    *n == task_robots()
+}
+fn task_steps() -> usize {
+    1000
+}
+fn is_task_steps(n: &usize) -> bool {
+    *n == task_steps()
 }
 
 fn one_usize() -> usize {
@@ -282,7 +334,7 @@ impl Profile {
                 "needs [select]: the polish trains the selected policy's models".into(),
             );
         }
-        check_select(origin, &self.select)?;
+        check_select(origin, &self.select, self.run.save_every)?;
         Ok(())
     }
 
@@ -345,7 +397,7 @@ pub(crate) fn check_run(
 }
 
 /// The `[select]` checks.
-pub(crate) fn check_select(origin: &str, sel: &SelectConfig) -> Result<(), TrainError> {
+pub(crate) fn check_select(origin: &str, sel: &SelectConfig, save_every: u64) -> Result<(), TrainError> {
     if let Some(v) = sel
         .speeds
         .iter()
@@ -356,6 +408,41 @@ pub(crate) fn check_select(origin: &str, sel: &SelectConfig) -> Result<(), Train
             "select.speeds",
             format!("{v} is not a speed in [−3, 3] m/s other than 0"),
         ));
+    }
+    if let Some(k) = sel.keep_every
+        && (k == 0 || !k.is_multiple_of(save_every))
+    {
+        return Err(TrainError::config(
+            origin,
+            "select.keep_every",
+            format!("must be a positive multiple of run.save_every ({save_every}), got {k}"),
+        ));
+    }
+    if sel.rule == SelectRule::TaskReturn {
+        if sel.speeds.is_empty() {
+            return Err(TrainError::config(
+                origin,
+                "select.speeds",
+                "rule = \"task-return\" still logs the flat validation: give its speeds".to_string(),
+            ));
+        }
+        if !(1..=4096).contains(&sel.task_robots) {
+            let reason = format!("must be 1..=4096, got {}", sel.task_robots);
+            return Err(TrainError::config(origin, "select.task_robots", reason));
+        }
+        if !(1..=100_000).contains(&sel.task_steps) {
+            let reason = format!("must be 1..=100000, got {}", sel.task_steps);
+            return Err(TrainError::config(origin, "select.task_steps", reason));
+        }
+        if let Some(k) = sel.every
+            && (k == 0 || !k.is_multiple_of(save_every))
+        {
+            return Err(TrainError::config(
+                origin,
+                "select.every",
+                format!("must be a positive multiple of run.save_every ({save_every}), got {k}"),
+            ));
+        }
     }
     if !sel.speeds.is_empty() && !(1..=256).contains(&sel.trials) {
         return Err(TrainError::config(
@@ -415,6 +502,15 @@ mod tests {
         check("[wm]\nnormalize_input = 1\n", "expected a boolean");
         check("[select]\nspeeds = [1.0, 0.0]\n", "select.speeds");
         check("[select]\nspeeds = [1.0]\ntrials = 0\n", "select.trials");
+        check("[select]\nkeep_every = 0\n", "select.keep_every");
+        check("[select]\nrule = \"task-return\"\n", "select.speeds");
+        check("[select]\nrule = \"best\"\n", "unknown variant");
+        check("[select]\nspeeds = [1.0]\nrule = \"task-return\"\ntask_steps = 0\n", "select.task_steps");
+        check("[select]\nspeeds = [1.0]\nrule = \"task-return\"\ntask_robots = 0\n", "select.task_robots");
+        check("[select]\nspeeds = [1.0]\nrule = \"task-return\"\nevery = 0\n", "select.every");
+        let text = BASE.replace("save_every = 1", "save_every = 4") + "[select]\nkeep_every = 6\n";
+        let e = Profile::from_toml_str(&text, "p.toml").unwrap_err().to_string();
+        assert!(e.contains("select.keep_every") && e.contains("multiple of run.save_every (4)"), "{e}");
         check("[[wm.polish]]\niterations = 5\n", "needs [select]");
         check("[[wm.polish]]\niterations = 0\n", "wm.polish[0].iterations");
         check(

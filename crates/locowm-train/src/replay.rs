@@ -1,6 +1,9 @@
 //! What the substate models train on: the last rollouts ([`Replay`]) and the running
 //! statistics of their targets for the balanced loss ([`SubstateStats`]).
 
+use std::path::Path;
+
+use locowm_nn::{NnError, TensorFile};
 use locowm_spec::{ACTIONS, POLICY_OBS};
 use locowm_wm::RolloutTargets;
 use serde::{Deserialize, Serialize};
@@ -102,6 +105,66 @@ impl Replay {
         }
         self.next = (k + 1) % self.slots;
         self.filled = (self.filled + 1).min(self.slots);
+    }
+
+    /// Writes the rings and their positions to `path` (a training checkpoint's state, so that
+    /// a resumed run trains its models on the same samples).
+    pub fn save(&self, path: &Path) -> Result<(), NnError> {
+        let mut f = TensorFile::default();
+        f.metadata.insert("format".into(), "locowm-replay".into());
+        for (k, v) in [("slots", self.slots), ("per", self.per), ("filled", self.filled), ("next", self.next)] {
+            f.metadata.insert(k.into(), v.to_string());
+        }
+        let m = self.slots * self.per;
+        f.insert("obs", &[m, OD], &self.obs);
+        f.insert("actions", &[m, AD], &self.actions);
+        for (name, t) in [("wm", &self.wm), ("recon", &self.recon)] {
+            f.insert(format!("{name}.targets"), &[m, t.horizon, 9], &t.targets);
+            let mask: Vec<f32> = t.mask.iter().map(|&b| f32::from(u8::from(b))).collect();
+            f.insert(format!("{name}.mask"), &[m, t.horizon], &mask);
+        }
+        f.save(path)
+    }
+
+    /// Reads [`Replay::save`]'s file into rings of the same shape; anything else is an error
+    /// naming the file and the field.
+    pub fn load(&mut self, path: &Path) -> Result<(), NnError> {
+        let mut f = TensorFile::load(path)?;
+        locowm_nn::check_meta(path, &f, "format", "locowm-replay")?;
+        for (k, v) in [("slots", self.slots), ("per", self.per)] {
+            locowm_nn::check_meta(path, &f, k, &v.to_string())?;
+        }
+        let pos = |f: &TensorFile, k: &str, max: usize| -> Result<usize, NnError> {
+            let s = f.meta(path, k)?;
+            s.parse().ok().filter(|&n| n <= max).ok_or_else(|| NnError::Checkpoint {
+                path: path.to_path_buf(),
+                field: k.into(),
+                reason: format!("expected an integer in 0..={max}, got {s:?}"),
+            })
+        };
+        let filled = pos(&f, "filled", self.slots)?;
+        let next = pos(&f, "next", self.slots.saturating_sub(1))?;
+        let m = self.slots * self.per;
+        let obs = f.take(path, "obs", &[m, OD])?;
+        let actions = f.take(path, "actions", &[m, AD])?;
+        let mut targets = Vec::new();
+        for (name, h) in [("wm", self.wm.horizon), ("recon", self.recon.horizon)] {
+            let t = f.take(path, &format!("{name}.targets"), &[m, h, 9])?;
+            let mask = f.take(path, &format!("{name}.mask"), &[m, h])?;
+            if let Some(v) = mask.iter().find(|&&v| v != 0.0 && v != 1.0) {
+                return Err(NnError::Checkpoint {
+                    path: path.to_path_buf(),
+                    field: format!("{name}.mask"),
+                    reason: format!("expected 0 or 1, got {v}"),
+                });
+            }
+            targets.push((t, mask.iter().map(|&v| v == 1.0).collect::<Vec<bool>>()));
+        }
+        f.expect_empty(path)?;
+        let [(wt, wmask), (rt, rmask)]: [(Vec<f32>, Vec<bool>); 2] = targets.try_into().expect("two models");
+        (self.filled, self.next, self.obs, self.actions) = (filled, next, obs, actions);
+        (self.wm.targets, self.wm.mask, self.recon.targets, self.recon.mask) = (wt, wmask, rt, rmask);
+        Ok(())
     }
 }
 

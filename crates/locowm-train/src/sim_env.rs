@@ -98,20 +98,39 @@ impl VecEnv for SimEnv {
     }
 }
 
-/// rapier worlds are not serialised, so a resumed run restarts every episode from a seed
-/// derived from the number of steps taken: networks, optimiser and counters resume exactly,
-/// the simulator's episodes do not (docs/decisions.md, "Resume").
+/// The snapshot is the step count (8 bytes, little-endian) and then the simulator's complete
+/// [`locowm_sim::VecEnvState`] as MessagePack: a resumed run continues bit for bit as the
+/// uninterrupted one would (issue 19). Older checkpoints that hold only the step count are
+/// refused, naming the format, rather than restarted from a seed.
 impl EnvSnapshot for SimEnv {
-    fn snapshot(&self) -> Vec<u8> {
-        self.steps.to_le_bytes().to_vec()
+    fn snapshot(&mut self) -> Vec<u8> {
+        let mut out = self.steps.to_le_bytes().to_vec();
+        let state = self.inner.snapshot();
+        rmp_serde::encode::write_named(&mut out, &state).expect("the simulator state encodes");
+        out
     }
     fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
-        let b: [u8; 8] = bytes.try_into().map_err(|_| SnapshotError {
-            field: "steps".into(),
-            reason: format!("expected 8 bytes, got {}", bytes.len()),
-        })?;
-        self.steps = u64::from_le_bytes(b);
-        self.inner.reset(self.steps);
+        let err = |field: &str, reason: String| SnapshotError {
+            field: field.into(),
+            reason,
+        };
+        if bytes.len() == 8 {
+            return Err(err(
+                "simulator",
+                "holds only a step count (written before checkpoints saved the simulator state); resume \
+                 it with the binary that wrote it, or start the run again"
+                    .into(),
+            ));
+        }
+        let (head, body) = bytes
+            .split_first_chunk::<8>()
+            .ok_or_else(|| err("steps", format!("expected at least 8 bytes, got {}", bytes.len())))?;
+        let state: locowm_sim::VecEnvState =
+            rmp_serde::from_slice(body).map_err(|e| err("simulator", format!("not a simulator state: {e}")))?;
+        self.inner
+            .restore(state)
+            .map_err(|e| err("simulator", e.to_string()))?;
+        self.steps = u64::from_le_bytes(*head);
         Ok(())
     }
 }

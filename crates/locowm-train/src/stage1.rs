@@ -36,6 +36,8 @@ pub const STAGE1_FILES: [&str; 5] = [
 
 /// The balanced loss's running statistics inside a checkpoint directory.
 const BALANCE_FILE: &str = "wm_balance.json";
+/// The world-model replay rings in a training checkpoint (with `wm.replay` > 1).
+const REPLAY_FILE: &str = "wm_replay.safetensors";
 
 /// A Stage-1 run or checkpoint directory, loaded: its profile, the base policy and both
 /// substate models with their optimiser state, width-checked.
@@ -85,8 +87,8 @@ pub struct Stage1Options {
     pub resume: bool,
     /// The command line, for `run.json`.
     pub command: Vec<String>,
-    /// Stop after this many iterations in this process, as a killed run would (tests).
-    pub stop_after: Option<u64>,
+    /// Cut the run short as a kill would (the resume tests' fault injection).
+    pub stop_after: Option<crate::ppo_run::Interrupt>,
 }
 
 /// What a Stage-1 run produced.
@@ -219,6 +221,10 @@ impl StageHooks<MlpActorCritic> for Stage1Hooks {
                 write(&dir.join(BALANCE_FILE), text.as_bytes())?;
                 files.push(BALANCE_FILE.into());
             }
+            if self.profile.wm.replay > 1 {
+                self.replay.save(&dir.join(REPLAY_FILE))?;
+                files.push(REPLAY_FILE.into());
+            }
         }
         Ok(files)
     }
@@ -231,6 +237,9 @@ impl StageHooks<MlpActorCritic> for Stage1Hooks {
             let text = std::fs::read_to_string(&stats).at(&stats)?;
             self.stats = serde_json::from_str(&text)
                 .map_err(|e| TrainError::run_dir(&stats, format!("not a substate-statistics file: {e}")))?;
+        }
+        if self.profile.wm.replay > 1 {
+            self.replay.load(&dir.join(REPLAY_FILE))?;
         }
         Ok(())
     }
@@ -393,10 +402,10 @@ fn polish_best(
         progress.end();
         phases.push(cfg.record(&wm, &report));
     }
-    let record = PolishRecord {
-        phases,
-        wall_s: Some(t0.elapsed().as_secs_f32()),
-    };
+    // no wall time in the manifest: two runs of one seed and thread count write the same
+    // manifest (issue 19); the person watching is told instead
+    progress.say(&format!("world-model polish: {:.1} s", t0.elapsed().as_secs_f32()));
+    let record = PolishRecord { phases, wall_s: None };
     dir.commit(BEST, |d| {
         write(&d.join("config.toml"), profile.to_toml().as_bytes())?;
         actor.save(&d.join("actor.safetensors"))?;

@@ -132,7 +132,7 @@ impl Stage2Profile {
             &hidden,
             &self.ppo,
         )?;
-        check_select(origin, &self.select)?;
+        check_select(origin, &self.select, r.save_every)?;
         Ok(())
     }
 
@@ -456,8 +456,8 @@ pub struct Stage2Options {
     pub resume: bool,
     /// The command line, for `run.json`.
     pub command: Vec<String>,
-    /// Stop after this many iterations in this process, as a killed run would (tests).
-    pub stop_after: Option<u64>,
+    /// Cut the run short as a kill would (the resume tests' fault injection).
+    pub stop_after: Option<crate::ppo_run::Interrupt>,
 }
 
 /// Trains (or resumes) one Stage-2 variant of `profile` (whose `[stage2]` names the variant

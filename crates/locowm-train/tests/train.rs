@@ -45,7 +45,7 @@ use std::path::{Path, PathBuf};
 
 use locowm_adapter::checkpoint::{Manifest, Verify};
 use locowm_train::log::LogTable;
-use locowm_train::ppo_run::{LoopSettings, StageHooks, StageStep, run_ppo};
+use locowm_train::ppo_run::{Interrupt, LoopSettings, StageHooks, StageStep, run_ppo};
 use locowm_train::run_dir::{RunDir, Start};
 use locowm_train::stage1::{Stage1Hooks, stage1_actor_critic};
 use locowm_train::{Profile, Quiet, Stage1, Stage1Options, TrainError, train_stage1};
@@ -67,7 +67,39 @@ fn opts(out: &Path, resume: bool, stop_after: Option<u64>) -> Stage1Options {
         out: out.to_path_buf(),
         resume,
         command: vec!["test".into()],
-        stop_after,
+        stop_after: stop_after.map(Interrupt::from),
+    }
+}
+
+/// Issue 19, item 1: two runs of one profile are the same bit for bit — every file of
+/// `checkpoint/` and `best/` (weights, optimiser, simulator and replay state, manifest) and
+/// every log value but the wall-clock columns.
+fn assert_same_run(a: &Path, b: &Path) {
+    let names = |d: &Path| -> Vec<std::ffi::OsString> {
+        let mut v: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
+        v.sort();
+        v
+    };
+    for sub in ["checkpoint", "best"] {
+        let (da, db) = (a.join(sub), b.join(sub));
+        assert_eq!(names(&da), names(&db), "{sub}/ holds other files");
+        for n in names(&da) {
+            let same = std::fs::read(da.join(&n)).unwrap() == std::fs::read(db.join(&n)).unwrap();
+            assert!(same, "{sub}/{} differs between the resumed and the uninterrupted run", n.to_string_lossy());
+        }
+    }
+    for file in ["log.csv", "validation.csv"] {
+        let (ta, tb) = (LogTable::read(&a.join(file)).unwrap(), LogTable::read(&b.join(file)).unwrap());
+        assert_eq!(ta.header, tb.header, "{file}");
+        assert_eq!(ta.rows.len(), tb.rows.len(), "{file}");
+        for (c, name) in ta.header.iter().enumerate() {
+            if locowm_train::ppo_run::WALL_CLOCK_COLUMNS.contains(&name.as_str()) {
+                continue;
+            }
+            for (k, (ra, rb)) in ta.rows.iter().zip(&tb.rows).enumerate() {
+                assert_eq!(ra[c].to_bits(), rb[c].to_bits(), "{file}: {name} in row {k}: {} vs {}", ra[c], rb[c]);
+            }
+        }
     }
 }
 
@@ -88,9 +120,23 @@ fn issue_16_resume_between_checkpoints_logs_each_iteration_once() {
     // a fresh start over it is refused
     let e = train_stage1(&profile, &opts(&dir, false, None), &mut Quiet).unwrap_err();
     assert!(e.to_string().contains("already holds a run"), "{e}");
+    // killed again, in the middle of writing the iteration-40 checkpoint (fault injection):
+    // the state files are in checkpoint.new/, its manifest is not, checkpoint/ is still 20's
+    let mut killed = opts(&dir, true, None);
+    killed.stop_after = Some(Interrupt::InCheckpointWrite(40));
+    let torn = train_stage1(&profile, &killed, &mut Quiet).unwrap();
+    assert_eq!(torn.run.stopped_at, Some(40));
+    assert!(dir.join("checkpoint.new/checkpoint.env").is_file());
+    assert!(!dir.join("checkpoint.new/manifest.json").exists());
+    assert_eq!(Manifest::read(&dir.join("checkpoint")).unwrap().iteration, Some(20));
     let done = train_stage1(&profile, &opts(&dir, true, None), &mut Quiet).unwrap();
     assert_eq!((done.run.iterations, done.run.stopped_at), (60, None));
-    assert!(dir.join("resume-1.json").is_file() && dir.join("run.json").is_file());
+    assert!(dir.join("resume-2.json").is_file() && dir.join("run.json").is_file());
+    // issue 19, item 1: twice killed and resumed, it is the uninterrupted run bit for bit
+    let reference = tmp("smoke-reference");
+    train_stage1(&profile, &opts(&reference, false, None), &mut Quiet).unwrap();
+    assert_same_run(&dir, &reference);
+    let _ = std::fs::remove_dir_all(&reference);
 
     let log = LogTable::read(&dir.join("log.csv")).unwrap();
     let its: Vec<u64> = log.column("iteration").unwrap().iter().map(|&i| i as u64).collect();
@@ -478,7 +524,7 @@ fn s2opts(out: &Path, resume: bool, stop_after: Option<u64>) -> Stage2Options {
         out: out.to_path_buf(),
         resume,
         command: vec!["test".into()],
-        stop_after,
+        stop_after: stop_after.map(Interrupt::from),
     }
 }
 
@@ -499,6 +545,11 @@ fn stage2_smoke_learns_and_resumes() {
     let done = train_stage2(&profile, &s2opts(&dir, true, None), &mut Quiet).unwrap();
     assert_eq!(done.iterations, 30);
     assert!(dir.join("resume-1.json").is_file(), "the run resumed");
+    // issue 19, item 1: the resumed run is the uninterrupted one bit for bit
+    let reference = tmp("stage2-reference");
+    train_stage2(&profile, &s2opts(&reference, false, None), &mut Quiet).unwrap();
+    assert_same_run(&dir, &reference);
+    let _ = std::fs::remove_dir_all(&reference);
     let log = LogTable::read(&dir.join("log.csv")).unwrap();
     let its: Vec<u64> = log.column("iteration").unwrap().iter().map(|&i| i as u64).collect();
     assert_eq!(its, (0..30).collect::<Vec<_>>());
@@ -518,6 +569,10 @@ fn stage2_smoke_learns_and_resumes() {
     }
     let best = load_controller(&dir.join("best"), Verify::Manifest).unwrap();
     assert_eq!(best.label, "LocoWM");
+    // the smoke profile keeps best/ by the transport task's return, measured in the loop
+    let sel = Manifest::read(&dir.join("best")).unwrap().selection.unwrap();
+    assert!(sel.rule.contains("training-task return"), "{sel:?}");
+    assert!(sel.task_return.is_some_and(f32::is_finite), "{sel:?}");
     let (obs, _) = transport_obs(2);
     let mut c = best.controller;
     let mut a = vec![0.0; 32];
@@ -529,7 +584,16 @@ fn stage2_smoke_learns_and_resumes() {
         (Variant::Recon, Some("recon_model.safetensors")),
     ] {
         let d = tmp(variant.name());
-        train_stage2(&stage2_profile(variant, 10), &s2opts(&d, false, None), &mut Quiet).unwrap();
+        let mut p = stage2_profile(variant, 20);
+        p.select.keep_every = Some(10);
+        train_stage2(&p, &s2opts(&d, false, None), &mut Quiet).unwrap();
+        // `select.keep_every` keeps a verified, loadable policy at each multiple
+        for it in [10, 20] {
+            let snap = d.join(locowm_train::ppo_run::snapshot_name(it));
+            let m = Manifest::read(&snap).unwrap();
+            assert_eq!(m.iteration, Some(it));
+            assert_eq!(load_controller(&snap, Verify::Manifest).unwrap().label, variant.label());
+        }
         let m = Manifest::read(&d.join("checkpoint")).unwrap();
         assert_eq!(m.variant, Some(variant));
         assert!(!m.sha256.contains_key("world_model.safetensors"));
