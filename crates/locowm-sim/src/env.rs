@@ -9,11 +9,11 @@ use rand::{Rng, SeedableRng};
 use rapier3d::prelude::*;
 use rayon::prelude::*;
 
+use crate::SimError;
 use crate::commands::{CommandProfile, CommandSampler};
 use crate::config::{EnvConfig, Task, TerrainChoice};
 use crate::rewards::{RewardInputs, RewardTerm};
 use crate::terrain::{HeightMap, TerrainGrid};
-use crate::SimError;
 use crate::world::{Actuation, Ground, PhysicalVariation, PhysicsConfig, RobotModel, World, WorldState};
 
 type EnvRng = rand_pcg::Pcg64Mcg;
@@ -857,7 +857,10 @@ impl Env {
         }
         for (k, (name, want)) in READINGS.iter().enumerate() {
             if s.readings[k].len() != *want {
-                return bad(format!("readings.{name}: expected {want} values, got {}", s.readings[k].len()));
+                return bad(format!(
+                    "readings.{name}: expected {want} values, got {}",
+                    s.readings[k].len()
+                ));
             }
         }
         if s.obs.len() != self.obs.len() || s.critic.len() != self.critic.len() {

@@ -406,7 +406,13 @@ fn issue_19_vec_env_snapshot_restore_is_bit_identical() {
         let actions = act();
         let bits = |e: &mut Go2wVecEnv| {
             let out = e.step(&actions);
-            let mut v: Vec<u32> = out.obs.iter().chain(out.critic_obs).chain(out.reward).map(|x| x.to_bits()).collect();
+            let mut v: Vec<u32> = out
+                .obs
+                .iter()
+                .chain(out.critic_obs)
+                .chain(out.reward)
+                .map(|x| x.to_bits())
+                .collect();
             v.extend(out.terminated.iter().chain(out.truncated).map(|&t| u32::from(t)));
             v.extend(out.info.finished.iter().flat_map(|f| f.term_sums.map(f32::to_bits)));
             (v, out.info.finished.len())
@@ -418,13 +424,19 @@ fn issue_19_vec_env_snapshot_restore_is_bit_identical() {
     assert!(finished >= 3, "no episode ended in the comparison ({finished})");
     let state = a.snapshot();
     assert_eq!(state.num_envs(), 3);
-    let e = Go2wVecEnv::new(cfg.clone(), model(), 2).restore(state.clone()).unwrap_err().to_string();
+    let e = Go2wVecEnv::new(cfg.clone(), model(), 2)
+        .restore(state.clone())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("simulator state") && e.contains("3 robots"), "{e}");
     let other = EnvConfig {
         terrain: TerrainChoice::Flat,
         ..cfg.clone()
     };
-    let e = Go2wVecEnv::new(other, model(), 3).restore(state).unwrap_err().to_string();
+    let e = Go2wVecEnv::new(other, model(), 3)
+        .restore(state)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("env.terrain"), "{e}");
     // a history of the wrong width, as a hand-edited or truncated file would carry
     // (edited as text: a serde_json::Value would round the 128-bit random state)

@@ -23,7 +23,6 @@ use crate::sim_env::{SimEnv, SimStepInfo};
 pub const WALL_CLOCK_COLUMNS: [&str; 4] = ["collect_s", "learn_s", "samples_per_s", "wm_s"];
 
 /// The log columns every PPO run writes, before a stage's own.
-
 pub const PPO_COLUMNS: [&str; 15] = [
     "iteration",
     "env_steps",
@@ -435,9 +434,8 @@ pub fn best_score(dir: &Path, rule: SelectRule) -> Result<Option<f32>, TrainErro
         .ok_or_else(|| TrainError::run_dir(&file, "selection: missing in a best/ manifest"))?;
     match rule {
         SelectRule::FlatTracking => Ok(Some(s.e_track_mean)),
-        SelectRule::TaskReturn => s
-            .task_return
-            .map(Some)
-            .ok_or_else(|| TrainError::run_dir(&file, "selection.task_return: missing, but select.rule is task-return")),
+        SelectRule::TaskReturn => s.task_return.map(Some).ok_or_else(|| {
+            TrainError::run_dir(&file, "selection.task_return: missing, but select.rule is task-return")
+        }),
     }
 }

@@ -505,12 +505,24 @@ mod tests {
         check("[select]\nkeep_every = 0\n", "select.keep_every");
         check("[select]\nrule = \"task-return\"\n", "select.speeds");
         check("[select]\nrule = \"best\"\n", "unknown variant");
-        check("[select]\nspeeds = [1.0]\nrule = \"task-return\"\ntask_steps = 0\n", "select.task_steps");
-        check("[select]\nspeeds = [1.0]\nrule = \"task-return\"\ntask_robots = 0\n", "select.task_robots");
-        check("[select]\nspeeds = [1.0]\nrule = \"task-return\"\nevery = 0\n", "select.every");
+        check(
+            "[select]\nspeeds = [1.0]\nrule = \"task-return\"\ntask_steps = 0\n",
+            "select.task_steps",
+        );
+        check(
+            "[select]\nspeeds = [1.0]\nrule = \"task-return\"\ntask_robots = 0\n",
+            "select.task_robots",
+        );
+        check(
+            "[select]\nspeeds = [1.0]\nrule = \"task-return\"\nevery = 0\n",
+            "select.every",
+        );
         let text = BASE.replace("save_every = 1", "save_every = 4") + "[select]\nkeep_every = 6\n";
         let e = Profile::from_toml_str(&text, "p.toml").unwrap_err().to_string();
-        assert!(e.contains("select.keep_every") && e.contains("multiple of run.save_every (4)"), "{e}");
+        assert!(
+            e.contains("select.keep_every") && e.contains("multiple of run.save_every (4)"),
+            "{e}"
+        );
         check("[[wm.polish]]\niterations = 5\n", "needs [select]");
         check("[[wm.polish]]\niterations = 0\n", "wm.polish[0].iterations");
         check(

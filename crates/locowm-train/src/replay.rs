@@ -112,7 +112,12 @@ impl Replay {
     pub fn save(&self, path: &Path) -> Result<(), NnError> {
         let mut f = TensorFile::default();
         f.metadata.insert("format".into(), "locowm-replay".into());
-        for (k, v) in [("slots", self.slots), ("per", self.per), ("filled", self.filled), ("next", self.next)] {
+        for (k, v) in [
+            ("slots", self.slots),
+            ("per", self.per),
+            ("filled", self.filled),
+            ("next", self.next),
+        ] {
             f.metadata.insert(k.into(), v.to_string());
         }
         let m = self.slots * self.per;

@@ -127,9 +127,7 @@ impl EnvSnapshot for SimEnv {
             .ok_or_else(|| err("steps", format!("expected at least 8 bytes, got {}", bytes.len())))?;
         let state: locowm_sim::VecEnvState =
             rmp_serde::from_slice(body).map_err(|e| err("simulator", format!("not a simulator state: {e}")))?;
-        self.inner
-            .restore(state)
-            .map_err(|e| err("simulator", e.to_string()))?;
+        self.inner.restore(state).map_err(|e| err("simulator", e.to_string()))?;
         self.steps = u64::from_le_bytes(*head);
         Ok(())
     }

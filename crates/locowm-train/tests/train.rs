@@ -85,11 +85,18 @@ fn assert_same_run(a: &Path, b: &Path) {
         assert_eq!(names(&da), names(&db), "{sub}/ holds other files");
         for n in names(&da) {
             let same = std::fs::read(da.join(&n)).unwrap() == std::fs::read(db.join(&n)).unwrap();
-            assert!(same, "{sub}/{} differs between the resumed and the uninterrupted run", n.to_string_lossy());
+            assert!(
+                same,
+                "{sub}/{} differs between the resumed and the uninterrupted run",
+                n.to_string_lossy()
+            );
         }
     }
     for file in ["log.csv", "validation.csv"] {
-        let (ta, tb) = (LogTable::read(&a.join(file)).unwrap(), LogTable::read(&b.join(file)).unwrap());
+        let (ta, tb) = (
+            LogTable::read(&a.join(file)).unwrap(),
+            LogTable::read(&b.join(file)).unwrap(),
+        );
         assert_eq!(ta.header, tb.header, "{file}");
         assert_eq!(ta.rows.len(), tb.rows.len(), "{file}");
         for (c, name) in ta.header.iter().enumerate() {
@@ -97,7 +104,13 @@ fn assert_same_run(a: &Path, b: &Path) {
                 continue;
             }
             for (k, (ra, rb)) in ta.rows.iter().zip(&tb.rows).enumerate() {
-                assert_eq!(ra[c].to_bits(), rb[c].to_bits(), "{file}: {name} in row {k}: {} vs {}", ra[c], rb[c]);
+                assert_eq!(
+                    ra[c].to_bits(),
+                    rb[c].to_bits(),
+                    "{file}: {name} in row {k}: {} vs {}",
+                    ra[c],
+                    rb[c]
+                );
             }
         }
     }
