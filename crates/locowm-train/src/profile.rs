@@ -409,15 +409,16 @@ pub(crate) fn check_select(origin: &str, sel: &SelectConfig, save_every: u64) ->
             format!("{v} is not a speed in [−3, 3] m/s other than 0"),
         ));
     }
-    if let Some(k) = sel.keep_every
-        && (k == 0 || !k.is_multiple_of(save_every))
-    {
-        return Err(TrainError::config(
+    // both act at checkpoints, so they must fall on them
+    let on_checkpoints = |field: &str, every: Option<u64>| match every {
+        Some(k) if k == 0 || !k.is_multiple_of(save_every) => Err(TrainError::config(
             origin,
-            "select.keep_every",
+            field,
             format!("must be a positive multiple of run.save_every ({save_every}), got {k}"),
-        ));
-    }
+        )),
+        _ => Ok(()),
+    };
+    on_checkpoints("select.keep_every", sel.keep_every)?;
     if sel.rule == SelectRule::TaskReturn {
         if sel.speeds.is_empty() {
             return Err(TrainError::config(
@@ -434,15 +435,7 @@ pub(crate) fn check_select(origin: &str, sel: &SelectConfig, save_every: u64) ->
             let reason = format!("must be 1..=100000, got {}", sel.task_steps);
             return Err(TrainError::config(origin, "select.task_steps", reason));
         }
-        if let Some(k) = sel.every
-            && (k == 0 || !k.is_multiple_of(save_every))
-        {
-            return Err(TrainError::config(
-                origin,
-                "select.every",
-                format!("must be a positive multiple of run.save_every ({save_every}), got {k}"),
-            ));
-        }
+        on_checkpoints("select.every", sel.every)?;
     }
     if !sel.speeds.is_empty() && !(1..=256).contains(&sel.trials) {
         return Err(TrainError::config(
