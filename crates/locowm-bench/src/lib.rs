@@ -328,15 +328,14 @@ fn sim_rate(
     envs: usize,
     threads: usize,
     steps: usize,
-    pgs: usize,
+    stepping: &locowm_sim::EnvConfig,
 ) -> Result<f64> {
     use locowm_sim::{EnvConfig, Go2wVecEnv};
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     Ok(pool.install(|| {
         let cfg = EnvConfig {
             terrain: choice,
-            pgs_iterations: pgs,
-            ..Default::default()
+            ..stepping.clone()
         };
         let mut env = Go2wVecEnv::new(cfg, model.clone(), envs);
         env.reset(0);
@@ -361,75 +360,105 @@ fn sim_rate(
 }
 
 /// Control steps/s of the simulator on flat and rough ground (1 robot on 1 thread, 64 on all
-/// threads); with `mujoco`, the MuJoCo peer's physics steps/s in `rounds` paired rounds.
+/// threads), at the default stepping (4 × 5 ms) and, on rough ground, with one PGS iteration
+/// and at the coarse option (2 × 10 ms, [`EnvConfig::coarse_stepping`]); with `mujoco`, paired
+/// rounds against the MuJoCo peer at both steppings.
+///
+/// [`EnvConfig::coarse_stepping`]: locowm_sim::EnvConfig::coarse_stepping
 pub fn bench_sim(as_json: bool, steps: usize, mujoco: Option<String>, rounds: usize) -> Result<()> {
     use locowm_sim::{EnvConfig, RobotModel, TerrainChoice, default_urdf};
     let model = RobotModel::load(&default_urdf())?;
     let all = rayon::current_num_threads();
+    let fine = EnvConfig::default();
+    let coarse = EnvConfig::default().coarse_stepping();
     let mut cases = Vec::new();
     if let Some(python) = mujoco {
-        let decimation = EnvConfig::default().decimation;
         for (terrain, choice) in [("flat", TerrainChoice::Flat), ("rough", TerrainChoice::Rough)] {
-            let scene = MujocoScene::write(terrain, decimation)?;
-            let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
-            for round in 0..rounds {
-                // paired: the two sides run back to back, the first alternating by round
-                let mut pair = [0.0f64; 2];
-                for side in [round % 2, 1 - round % 2] {
-                    pair[side] = if side == 0 {
-                        sim_rate(&model, choice, 64, all, steps, 2)? * decimation as f64
-                    } else {
-                        scene.measure(&python, 64, all, steps)?
-                    };
+            let mut by_stepping = Vec::new();
+            for (stepping, cfg) in [("4x5ms", &fine), ("2x10ms", &coarse)] {
+                let scene = MujocoScene::write(terrain, cfg)?;
+                let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+                for round in 0..rounds {
+                    // paired: the two sides run back to back, the first alternating by round;
+                    // both in control steps/s (physics steps/s ÷ steps per control step)
+                    let mut pair = [0.0f64; 2];
+                    for side in [round % 2, 1 - round % 2] {
+                        pair[side] = if side == 0 {
+                            sim_rate(&model, choice, 64, all, steps, cfg)?
+                        } else {
+                            scene.measure(&python, 64, all, steps)? / cfg.decimation as f64
+                        };
+                    }
+                    if !as_json {
+                        eprintln!(
+                            "round {round} {terrain:>5} {stepping:>6}: locowm-sim {:>7.0}, MuJoCo {:>7.0} physics steps/s, ratio {:.3}",
+                            pair[0] * cfg.decimation as f64,
+                            pair[1] * cfg.decimation as f64,
+                            pair[0] / pair[1]
+                        );
+                    }
+                    ours.push(pair[0]);
+                    theirs.push(pair[1]);
+                    ratios.push(pair[0] / pair[1]);
                 }
+                let (o, t, r) = (median(ours.clone()), median(theirs.clone()), median(ratios.clone()));
+                let d = cfg.decimation as f64;
                 if !as_json {
                     eprintln!(
-                        "round {round} {terrain:>5}: locowm-sim {:>7.0}, MuJoCo {:>7.0} physics steps/s, ratio {:.3}",
-                        pair[0],
-                        pair[1],
-                        pair[0] / pair[1]
+                        "{terrain:>5} {stepping:>6}, 64 robots, {all} threads / {all} processes: ours {:.0}, MuJoCo {:.0} physics steps/s, ratio {r:.3} (median of {rounds})",
+                        o * d,
+                        t * d
                     );
                 }
-                ours.push(pair[0]);
-                theirs.push(pair[1]);
-                ratios.push(pair[0] / pair[1]);
+                by_stepping.push((o, t));
+                cases.push(json!({"name": format!("64env_{terrain}_{stepping}_vs_mujoco"), "envs": 64,
+                    "threads": all, "terrain": terrain, "physics_dt": cfg.physics_dt,
+                    "physics_steps_per_control_step": cfg.decimation, "pgs_iterations": cfg.pgs_iterations,
+                    "ours_physics_steps_per_s": o * d, "mujoco_physics_steps_per_s": t * d,
+                    "ours_control_steps_per_s": o, "mujoco_control_steps_per_s": t, "ratio": r,
+                    "rounds": {"ours_control_steps_per_s": ours, "mujoco_control_steps_per_s": theirs, "ratio": ratios}}));
             }
-            let (o, t, r) = (median(ours.clone()), median(theirs.clone()), median(ratios.clone()));
+            // ours at the coarse option against MuJoCo at the default stepping, per control step
+            let cross = by_stepping[1].0 / by_stepping[0].1;
             if !as_json {
                 eprintln!(
-                    "{:>11} 64 robots, {all} threads / {all} processes: ours {o:.0}, MuJoCo {t:.0} physics steps/s, ratio {r:.3} (median of {rounds})",
-                    terrain
+                    "{terrain:>5}: ours at 2 x 10 ms against MuJoCo at 4 x 5 ms, control steps/s: {cross:.3} (medians)"
                 );
             }
             cases.push(
-                json!({"name": format!("64env_{terrain}_vs_mujoco"), "envs": 64, "threads": all,
-                "terrain": terrain, "physics_steps_per_control_step": decimation,
-                "ours_physics_steps_per_s": o, "mujoco_physics_steps_per_s": t, "ratio": r,
-                "rounds": {"ours": ours, "mujoco": theirs, "ratio": ratios}}),
+                json!({"name": format!("64env_{terrain}_2x10ms_vs_mujoco_4x5ms"), "terrain": terrain,
+                "ours_control_steps_per_s": by_stepping[1].0, "mujoco_control_steps_per_s": by_stepping[0].1,
+                "ratio": cross}),
             );
         }
         println!("{}", json!({"bench": "sim", "peer": "mujoco", "cases": cases}));
         return Ok(());
     }
-    // The four required cases, then the 64-env rough case with rapier's default of one PGS
-    // iteration as the baseline the solver setting is compared against.
+    // The four required cases, then 64 envs on rough ground with rapier's default of one PGS
+    // iteration (the baseline the solver setting is compared against) and at the coarse option.
+    let pgs1 = EnvConfig {
+        pgs_iterations: 1,
+        ..EnvConfig::default()
+    };
     let mut plan = Vec::new();
     for (envs, threads) in [(1usize, 1usize), (64, all)] {
         for (terrain, choice) in [("flat", TerrainChoice::Flat), ("rough", TerrainChoice::Rough)] {
-            plan.push((envs, threads, terrain, choice, 2usize));
+            plan.push((envs, threads, terrain, choice, "", &fine));
         }
     }
-    plan.push((64, all, "rough", TerrainChoice::Rough, 1));
-    for (envs, threads, terrain, choice, pgs) in plan {
+    plan.push((64, all, "rough", TerrainChoice::Rough, "_pgs1", &pgs1));
+    plan.push((64, all, "rough", TerrainChoice::Rough, "_2x10ms", &coarse));
+    for (envs, threads, terrain, choice, suffix, cfg) in plan {
         let n = if envs == 1 { steps * 8 } else { steps };
-        let rate = sim_rate(&model, choice, envs, threads, n, pgs)?;
-        let name = format!("{envs}env_{terrain}{}", if pgs == 2 { "" } else { "_pgs1" });
+        let rate = sim_rate(&model, choice, envs, threads, n, cfg)?;
+        let name = format!("{envs}env_{terrain}{suffix}");
         if !as_json {
             eprintln!("{name:>28}, {threads} threads: {rate:>8.0} control steps/s");
         }
         cases.push(
             json!({"name": name, "envs": envs, "threads": threads, "terrain": terrain,
-                          "pgs_iterations": pgs, "control_steps_per_s": rate}),
+            "physics_dt": cfg.physics_dt, "physics_steps_per_control_step": cfg.decimation,
+            "pgs_iterations": cfg.pgs_iterations, "control_steps_per_s": rate}),
         );
     }
     println!("{}", json!({"bench": "sim", "cases": cases}));
@@ -443,7 +472,7 @@ struct MujocoScene {
 }
 
 impl MujocoScene {
-    fn write(terrain: &str, decimation: usize) -> Result<Self> {
+    fn write(terrain: &str, stepping: &locowm_sim::EnvConfig) -> Result<Self> {
         use locowm_sim::terrain::TerrainGrid;
         use locowm_sim::{Actuation, PhysicsConfig, default_urdf, workspace_root};
         let dir = workspace_root().0.join("target").join("bench-sim");
@@ -456,7 +485,8 @@ impl MujocoScene {
         let map = grid.build();
         let act = Actuation::default();
         let physics = PhysicsConfig::default();
-        let control_dt = physics.dt * decimation as f32;
+        let (dt, decimation) = (stepping.physics_dt, stepping.decimation);
+        let control_dt = stepping.control_dt();
         // spawn as the vector env does: the column tile centres of row 0, 0.45 m above the
         // highest ground within ±1 m
         let spawn: Vec<[f32; 3]> = (0..grid.columns.len())
@@ -470,7 +500,7 @@ impl MujocoScene {
             })
             .collect();
         let mut scene = json!({
-            "urdf": default_urdf(), "dt": physics.dt, "substeps": decimation,
+            "urdf": default_urdf(), "dt": dt, "substeps": decimation,
             "kp": act.leg_kp, "kd": act.leg_kd, "wheel_kd": act.wheel_kd,
             "effort_limit": act.effort_limit, "q0": act.q0,
             "leg_scale": locowm_sim::spec::LEG_ACTION_SCALE, "wheel_scale": locowm_sim::spec::WHEEL_ACTION_SCALE,
@@ -489,7 +519,7 @@ impl MujocoScene {
             scene["x0"] = json!(map.x0);
             scene["y0"] = json!(map.y0);
         }
-        let path = dir.join(format!("mujoco-{terrain}.json"));
+        let path = dir.join(format!("mujoco-{terrain}-{decimation}x{:.0}ms.json", dt * 1000.0));
         locowm_nn::atomic_write(&path, serde_json::to_string_pretty(&scene)?.as_bytes())?;
         Ok(Self { path })
     }

@@ -7,8 +7,8 @@ use locowm_adapter::checkpoint::{CheckpointError, Verify, load_controller_with};
 use locowm_adapter::{Controller, Trace};
 use locowm_nn::InferencePrecision;
 use locowm_spec::{
-    ACTIONS, ActionPath, COMMAND_RANGE_LOCOMOTION, DEFAULT_POSE, LEG_FILTER_HZ, LEG_LOWER, LEG_UPPER, POLICY_OBS,
-    WHEEL_FILTER_HZ, WHEEL_SPEED_LIMIT, lowpass_alpha,
+    ACTIONS, ActionPath, COMMAND_RANGE_LOCOMOTION, CONTROL_DT, DEFAULT_POSE, LEG_FILTER_HZ, LEG_LOWER, LEG_UPPER,
+    POLICY_OBS, WHEEL_FILTER_HZ, WHEEL_SPEED_LIMIT, lowpass_alpha,
 };
 
 use crate::{ObsBuilder, SensorFrame};
@@ -44,7 +44,7 @@ impl Default for RuntimeConfig {
     /// 50 Hz, 3 stale ticks, the Stage-1 training command ranges.
     fn default() -> Self {
         Self {
-            control_dt: 0.02,
+            control_dt: CONTROL_DT,
             stale_ticks: 3,
             command_range: COMMAND_RANGE_LOCOMOTION,
             precision: InferencePrecision::F32,

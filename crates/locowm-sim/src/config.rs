@@ -245,6 +245,16 @@ impl EnvConfig {
         if self.decimation == 0 {
             return bad("decimation", "must be at least 1");
         }
+        if (self.control_dt() - locowm_spec::CONTROL_DT).abs() > 1e-6 {
+            return bad(
+                "decimation",
+                &format!(
+                    "physics_dt × decimation is {} s, not the 50 Hz control period {} s",
+                    self.control_dt(),
+                    locowm_spec::CONTROL_DT
+                ),
+            );
+        }
         if self.solver_iterations == 0 {
             return bad("solver_iterations", "must be at least 1");
         }
@@ -304,6 +314,39 @@ impl EnvConfig {
                 (t, self.rewards.get(t.name()).copied().unwrap_or(default))
             })
             .collect()
+    }
+
+    /// The coarse stepping option (issue 22): 2 physics steps of 10 ms per control step, with
+    /// 4 PGS iterations instead of 2 (with 2, the 15 s stance, the ω·r drive and the push
+    /// recovery checks fail at 10 ms). About twice the control steps/s of the default 4 × 5 ms;
+    /// never the default (docs/results.md, "Simulator against MuJoCo"; docs/decisions.md,
+    /// "Coarse stepping"). The actuator delay is drawn in whole 10 ms steps, 0–10 ms.
+    pub fn coarse_stepping(self) -> Self {
+        Self {
+            physics_dt: 0.01,
+            decimation: 2,
+            pgs_iterations: 4,
+            ..self
+        }
+    }
+
+    /// Actuator delays drawn at reset: whole physics steps `0..n` covering at most
+    /// [`locowm_spec::MAX_ACTUATOR_DELAY_S`] (0–3 steps at 5 ms, 0–1 at 10 ms).
+    pub fn actuator_delay_choices(&self) -> usize {
+        ((locowm_spec::MAX_ACTUATOR_DELAY_S / self.physics_dt + 1e-4).floor() as usize + 1).min(4)
+    }
+
+    /// The world's physics settings from these.
+    pub fn physics(&self) -> crate::PhysicsConfig {
+        crate::PhysicsConfig {
+            dt: self.physics_dt,
+            solver_iterations: self.solver_iterations,
+            wheel_shape: self.wheel_shape,
+            prediction_distance: self.prediction_distance,
+            friction_in_bias_pass: self.friction_in_bias_pass,
+            pgs_iterations: self.pgs_iterations,
+            ..Default::default()
+        }
     }
 
     /// Control step, s.

@@ -280,15 +280,7 @@ impl Go2wVecEnv {
         let map = grid.build();
         let ground = Ground::from_heightmap(&map);
         let terrain = TerrainSetup { map, ground, grid };
-        let physics = PhysicsConfig {
-            dt: cfg.physics_dt,
-            solver_iterations: cfg.solver_iterations,
-            wheel_shape: cfg.wheel_shape,
-            prediction_distance: cfg.prediction_distance,
-            friction_in_bias_pass: cfg.friction_in_bias_pass,
-            pgs_iterations: cfg.pgs_iterations,
-            ..Default::default()
-        };
+        let physics = cfg.physics();
         let dt = cfg.control_dt();
         let weights = cfg.reward_weights();
         let critic_dim = match cfg.task {
@@ -1009,7 +1001,11 @@ impl Env {
         } else {
             (Vector::ZERO, Vector::ZERO)
         };
-        self.delay = if r.actuator_delay { rng.random_range(0..4) } else { 0 };
+        self.delay = if r.actuator_delay {
+            rng.random_range(0..ctx.cfg.actuator_delay_choices())
+        } else {
+            0
+        };
         let dt = ctx.cfg.control_dt();
         self.next_push = if r.pushes {
             (rng.random_range(6.0f32..10.0) / dt) as u32

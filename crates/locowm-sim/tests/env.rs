@@ -447,3 +447,87 @@ fn issue_19_vec_env_snapshot_restore_is_bit_identical() {
     let e = Go2wVecEnv::new(cfg, model(), 3).restore(torn).unwrap_err().to_string();
     assert!(e.contains("environment 1") && e.contains("policy observation"), "{e}");
 }
+
+/// The open-loop wheel-speed step of `scenarios/drive-flat.toml` (stand 1 s at the default
+/// pose with the payload, then wheels to 10 rad/s through the 15 Hz filter): pitch at 2 s and
+/// 4 s and the rear hips at 3 s, as `cargo xtask rollout` logs them.
+fn wheel_step(cfg: EnvConfig) -> (f32, f32, f32) {
+    let mut e = Go2wVecEnv::new(EnvConfig { episode_s: 10.0, ..cfg }, model(), 1);
+    e.reset(0);
+    let (mut pitch2, mut pitch4, mut rear_hip3) = (0.0, 0.0, 0.0);
+    for k in 1..=200usize {
+        let mut a = [0.0f32; 16];
+        if k > 50 {
+            a[12..].fill(1.0); // 1.0 × the 10 rad/s wheel action scale
+        }
+        e.step(&a);
+        let (pose, _, _) = e.base_state(0);
+        let (_, pitch, _) = pose.rotation.to_euler(rapier3d::glamx::EulerRot::ZYX);
+        match k {
+            100 => pitch2 = pitch.to_degrees(),
+            150 => {
+                let (q, _) = e.joint_state(0);
+                rear_hip3 = q[6].abs().max(q[9].abs());
+            }
+            200 => pitch4 = pitch.to_degrees(),
+            _ => {}
+        }
+    }
+    (pitch2, pitch4, rear_hip3)
+}
+
+/// Issue 22: MuJoCo 4 on the same URDF, gains and action path (`bench/python/mujoco_sim.py`'s
+/// scene, the drive-flat script) pitches −27.6° at 2 s and −30.7° at 4 s, rear hips ±0.20 rad at
+/// 3 s. Both steppings stay within 3° and 0.05 rad of it; the 5 ms one is the default.
+#[test]
+fn issue_22_the_wheel_step_agrees_with_mujoco_at_both_steppings() {
+    for (name, cfg) in [
+        ("4 x 5 ms", with_payload()),
+        ("2 x 10 ms", with_payload().coarse_stepping()),
+    ] {
+        let (p2, p4, hip3) = wheel_step(cfg);
+        eprintln!("{name}: pitch {p2:.2}° at 2 s, {p4:.2}° at 4 s, rear hips {hip3:.3} rad at 3 s");
+        assert!((p2 + 27.6).abs() < 3.0, "{name}: pitch {p2}° at 2 s, MuJoCo −27.6°");
+        assert!((p4 + 30.7).abs() < 3.0, "{name}: pitch {p4}° at 4 s, MuJoCo −30.7°");
+        assert!(
+            (hip3 - 0.20).abs() < 0.05,
+            "{name}: rear hips {hip3} rad at 3 s, MuJoCo 0.20"
+        );
+    }
+}
+
+/// Issue 22: the coarse option keeps the payload on the platform standing and still tips it
+/// under a 400 N shove; a physics step that does not make the 50 Hz control period is refused.
+#[test]
+fn issue_22_coarse_stepping_keeps_the_payload_checks() {
+    let cfg = with_payload().coarse_stepping();
+    assert_eq!(cfg.validate("x.toml").map_err(|e| e.to_string()), Ok(()));
+    assert_eq!(cfg.actuator_delay_choices(), 2, "0 or 10 ms");
+    assert_eq!(EnvConfig::default().actuator_delay_choices(), 4, "0–15 ms");
+    let mut e = Go2wVecEnv::new(cfg, model(), 2);
+    e.set_push(
+        1,
+        Some(locowm_sim::PushEvent {
+            start_s: 1.0,
+            duration_s: 0.3,
+            force_n: 400.0,
+            direction_deg: 0.0,
+        }),
+    );
+    e.reset(5);
+    let mut tipped = [false; 2];
+    for _ in 0..100 {
+        let out = e.step(&[0.0f32; 32]);
+        for (t, now) in tipped.iter_mut().zip(out.info.payload_tipped.iter()) {
+            *t |= *now;
+        }
+    }
+    assert_eq!(tipped, [false, true], "standing keeps it, the shove tips it");
+    let e = EnvConfig::from_toml_str("physics_dt = 0.01\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("x.toml") && e.contains("decimation") && e.contains("0.02"),
+        "{e}"
+    );
+}

@@ -2,14 +2,66 @@
 //! height, wheel load, v = ω·r.
 
 use locowm_sim::terrain::{HeightMap, TerrainGrid};
-use locowm_sim::{Actuation, Ground, PhysicalVariation, PhysicsConfig, RobotModel, World, default_urdf};
+use locowm_sim::{Actuation, EnvConfig, Ground, PhysicalVariation, PhysicsConfig, RobotModel, World, default_urdf};
 use rapier3d::prelude::*;
 
 fn standing_world() -> World {
+    standing_world_at(DT_FINE)
+}
+
+/// The default physics step, 5 ms (4 per 20 ms control step).
+const DT_FINE: f32 = 0.005;
+/// The coarse option of issue 22, 10 ms (`[env] physics_dt = 0.01`, `decimation = 2`): every
+/// check against a MuJoCo or hand-computed figure below runs at both steps ([`at_both_steps`]).
+const DT_COARSE: f32 = 0.01;
+
+fn standing_world_at(dt: f32) -> World {
     let model = RobotModel::load(&default_urdf()).unwrap();
     let ground = Ground::from_heightmap(&TerrainGrid::flat().build());
-    World::new(&model, &ground, &PhysicsConfig::default(), Actuation::default(), 0.45)
+    World::new(&model, &ground, &physics_at(dt), Actuation::default(), 0.45)
 }
+
+/// The physics settings of a step: the default, or the coarse option's (its PGS iterations too).
+fn physics_at(dt: f32) -> PhysicsConfig {
+    let env = EnvConfig::default();
+    let env = if dt == DT_COARSE { env.coarse_stepping() } else { env };
+    assert_eq!(env.physics_dt, dt);
+    env.physics()
+}
+
+/// Physics steps in `seconds` at the world's step.
+fn steps_in(w: &World, seconds: f32) -> usize {
+    (seconds / w.params.dt).round() as usize
+}
+
+/// `#[test]` wrappers running each named check (a `fn(dt)`) at 5 ms and at 10 ms.
+macro_rules! at_both_steps {
+    ($($check:ident),* $(,)?) => {
+        mod at_5_ms {
+            $(#[test]
+            fn $check() {
+                super::$check(super::DT_FINE)
+            })*
+        }
+        mod at_10_ms {
+            $(#[test]
+            fn $check() {
+                super::$check(super::DT_COARSE)
+            })*
+        }
+    };
+}
+
+at_both_steps!(
+    stands_at_the_default_pose,
+    keeps_its_stance_for_15_seconds,
+    wheels_carry_the_weight,
+    physical_variation_changes_the_weight_and_does_not_compound,
+    drives_at_omega_times_r,
+    recovers_from_a_lateral_push,
+    wheel_and_ground_materials_multiply,
+    the_robot_stands_on_a_bridge_block,
+);
 
 /// The collider is the sampled map: ray casts onto it hit where `height_at` says.
 #[test]
@@ -41,7 +93,7 @@ fn total_mass_is_nominal() {
 }
 
 fn settle(w: &mut World, seconds: f32) {
-    for _ in 0..(seconds / 0.005) as usize {
+    for _ in 0..steps_in(w, seconds) {
         w.step();
     }
 }
@@ -52,9 +104,8 @@ fn pitch_roll(w: &World) -> (f32, f32) {
 }
 
 /// MuJoCo: base at 0.38–0.39 m within 2 s, drifting < 1 cm/s.
-#[test]
-fn stands_at_the_default_pose() {
-    let mut w = standing_world();
+fn stands_at_the_default_pose(dt: f32) {
+    let mut w = standing_world_at(dt);
     settle(&mut w, 2.0);
     let z0 = w.base_pose().translation.z;
     settle(&mut w, 0.5);
@@ -75,13 +126,18 @@ fn stands_at_the_default_pose() {
 /// 15 s. With friction solved only in rapier's relax pass and one solver iteration, the
 /// wheels crept sideways and the front hips splayed to ±0.5 rad (pitch +10°, base 0.35 m):
 /// this test is what caught it.
-#[test]
-fn keeps_its_stance_for_15_seconds() {
-    let mut w = standing_world();
+fn keeps_its_stance_for_15_seconds(dt: f32) {
+    let mut w = standing_world_at(dt);
     settle(&mut w, 15.0);
     let (q, _) = w.joint_state();
     let z = w.base_pose().translation.z;
     let (pitch, roll) = pitch_roll(&w);
+    let hips = (0..4).map(|leg| q[3 * leg].abs()).fold(0.0f32, f32::max);
+    eprintln!(
+        "{} ms: height {z:.4} m, pitch {:.2}°, hips within {hips:.3} rad at 15 s",
+        dt * 1000.0,
+        pitch.to_degrees()
+    );
     assert!((0.375..0.395).contains(&z), "height {z}");
     assert!(
         pitch.abs() < 3f32.to_radians() && roll.abs() < 1f32.to_radians(),
@@ -94,9 +150,8 @@ fn keeps_its_stance_for_15_seconds() {
     assert!(v.length() < 0.01, "still moving at {v:?}");
 }
 
-#[test]
-fn wheels_carry_the_weight() {
-    let mut w = standing_world();
+fn wheels_carry_the_weight(dt: f32) {
+    let mut w = standing_world_at(dt);
     settle(&mut w, 2.0);
     let mut sum = 0.0;
     for _ in 0..20 {
@@ -120,9 +175,8 @@ fn mean_wheel_load(w: &mut World) -> f32 {
 /// A startup variation changes what the ground carries: +2 kg on the base weighs 2·g more, a
 /// shifted COM and scaled inertias leave the weight alone, and a second variation replaces
 /// the first instead of adding to it.
-#[test]
-fn physical_variation_changes_the_weight_and_does_not_compound() {
-    let mut w = standing_world();
+fn physical_variation_changes_the_weight_and_does_not_compound(dt: f32) {
+    let mut w = standing_world_at(dt);
     let heavy = PhysicalVariation {
         base_mass_delta: 2.0,
         base_com_offset: [0.03, -0.02, 0.01],
@@ -146,13 +200,12 @@ fn physical_variation_changes_the_weight_and_does_not_compound() {
 }
 
 /// Wheels ramped to 10 rad/s over 1 s roll at v = ω·r = 0.86 m/s (± 0.03), level.
-#[test]
-fn drives_at_omega_times_r() {
-    let mut w = standing_world();
+fn drives_at_omega_times_r(dt: f32) {
+    let mut w = standing_world_at(dt);
     settle(&mut w, 1.0);
     let mut targets = Actuation::default().q0;
-    for i in 0..600 {
-        let omega = 10.0 * ((i + 1) as f32 * 0.005).min(1.0);
+    for i in 0..steps_in(&w, 3.0) {
+        let omega = 10.0 * ((i + 1) as f32 * dt).min(1.0);
         for t in &mut targets[12..] {
             *t = omega;
         }
@@ -168,16 +221,16 @@ fn drives_at_omega_times_r() {
 
 /// A 100 N lateral push on the base for 0.1 s, standing at the default pose: the robot stays
 /// upright and returns to its stance height.
-#[test]
-fn recovers_from_a_lateral_push() {
-    let mut w = standing_world();
+fn recovers_from_a_lateral_push(dt: f32) {
+    let mut w = standing_world_at(dt);
     settle(&mut w, 1.5);
     let z_stance = w.base_pose().translation.z;
     let (pitch_stance, _) = pitch_roll(&w);
     let mut worst_roll = 0.0f32;
     let mut peak_vy = 0.0f32;
-    for i in 0..600 {
-        let f = if i < 20 {
+    let push_steps = steps_in(&w, 0.1);
+    for i in 0..steps_in(&w, 3.0) {
+        let f = if i < push_steps {
             Vector::new(0.0, 100.0, 0.0)
         } else {
             Vector::ZERO
@@ -205,14 +258,13 @@ fn recovers_from_a_lateral_push() {
 /// The authors' materials multiply (reference §1): the wheel's drawn friction times the
 /// ground's is the effective friction (rapier would average them by default), and the
 /// ground's restitution 0 zeroes the wheel's.
-#[test]
-fn issue_22_wheel_and_ground_materials_multiply() {
+fn wheel_and_ground_materials_multiply(dt: f32) {
     let model = RobotModel::load(&default_urdf()).unwrap();
     let ground = Ground::from_heightmap(&TerrainGrid::flat().build());
     for (ground_mu, wheel_mu, expect) in [(1.0f32, 0.4f32, 0.4f32), (1.0, 2.0, 2.0), (0.5, 1.6, 0.8)] {
         let physics = PhysicsConfig {
             ground_friction: ground_mu,
-            ..Default::default()
+            ..physics_at(dt)
         };
         let mut w = World::new(&model, &ground, &physics, Actuation::default(), 0.45);
         w.set_physical(&PhysicalVariation {
@@ -234,8 +286,7 @@ fn issue_22_wheel_and_ground_materials_multiply() {
 
 /// A vertical-walled block is solid ground: a robot set down on the 0.25 m bridge of the
 /// success track stands on its top, and the block carries the whole weight.
-#[test]
-fn issue_22_the_robot_stands_on_a_bridge_block() {
+fn the_robot_stands_on_a_bridge_block(dt: f32) {
     let model = RobotModel::load(&default_urdf()).unwrap();
     let g = TerrainGrid::success_track();
     let map = g.build();
@@ -244,7 +295,7 @@ fn issue_22_the_robot_stands_on_a_bridge_block() {
     let (cx, cy) = g.tile_centre(0, 15);
     let (x, y) = (cx + 3.2, cy + 0.9);
     assert_eq!(map.height_at(x, y), 0.25);
-    let mut w = World::new(&model, &ground, &PhysicsConfig::default(), Actuation::default(), 0.0);
+    let mut w = World::new(&model, &ground, &physics_at(dt), Actuation::default(), 0.0);
     let pose = Pose::from_translation(Vector::new(x, y, 0.25 + 0.45));
     w.reset_state(pose, Vector::ZERO, Vector::ZERO, &Actuation::default().q0, &[0.0; 16]);
     settle(&mut w, 2.0);

@@ -40,6 +40,12 @@ pub const LEG_ACTION_SCALE: f32 = 0.25;
 pub const WHEEL_ACTION_SCALE: f32 = 10.0;
 /// Cut-off of the first-order low-pass filter on raw leg actions, Hz (reference §0).
 pub const LEG_FILTER_HZ: f32 = 5.0;
+/// The control period, s (50 Hz): the simulator's physics step × steps per control step, and
+/// deployment's tick.
+pub const CONTROL_DT: f32 = 0.02;
+/// The longest actuator delay the simulator draws at reset, s: 0–3 physics steps of 5 ms
+/// (reference §1.5), whole steps of whatever physics step is configured.
+pub const MAX_ACTUATOR_DELAY_S: f32 = 0.015;
 /// Cut-off of the first-order low-pass filter on raw wheel actions, Hz (reference §0).
 pub const WHEEL_FILTER_HZ: f32 = 15.0;
 
