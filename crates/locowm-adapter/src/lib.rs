@@ -103,8 +103,8 @@ impl Controller for MlpController {
         self.net.output_dim()
     }
     fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) {
-        if batch == 1 && self.net.inference_precision() == InferencePrecision::F16 {
-            // half weights (`Mlp::set_inference_precision`, deployment): the packed batch-1 kernel
+        if batch == 1 && self.net.inference_precision() != InferencePrecision::F32 {
+            // half or 8-bit weights (`Mlp::set_inference_precision`, deployment): the packed batch-1 kernel
             actions.copy_from_slice(self.net.forward_one(obs, &mut self.ws));
             return;
         }

@@ -744,6 +744,10 @@ pub fn bench_deploy(
         ("Base Policy", base),
         ("LocoWM (random adapter)", locowm(InferencePrecision::F32)?),
         ("LocoWM (random adapter), f16 weights", locowm(InferencePrecision::F16)?),
+        (
+            "LocoWM (random adapter), 8-bit weights",
+            locowm(InferencePrecision::Int8)?,
+        ),
         ("WM-QP", Runtime::load(&wmqp_dir, RuntimeConfig::default())?),
     ];
     let mut rows = Vec::new();
@@ -769,7 +773,19 @@ pub fn bench_deploy(
             "LocoWM half weights"
         );
     }
-    let mut out = json!({"bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows, "locowm_f16_max_action_error": half_error});
+    let int8_error = max_action_difference(
+        &mut locowm(InferencePrecision::F32)?,
+        &mut locowm(InferencePrecision::Int8)?,
+        &frames,
+    );
+    if !as_json {
+        eprintln!(
+            "{:>38}: max |a_int8 − a_f32| {int8_error:.2e} (raw action units)",
+            "LocoWM 8-bit weights"
+        );
+    }
+    let mut out = json!({"bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows,
+        "locowm_f16_max_action_error": half_error, "locowm_int8_max_action_error": int8_error});
     if let Some(py) = torch {
         let peer = torch_deploy_peer(py, &actor, &wm, &adapter, &frames)?;
         if !as_json {

@@ -13,7 +13,11 @@ use locowm_wm::WorldModel;
 
 #[test]
 fn a_tick_allocates_nothing_after_warm_up() {
-    for precision in [InferencePrecision::F32, InferencePrecision::F16] {
+    for precision in [
+        InferencePrecision::F32,
+        InferencePrecision::F16,
+        InferencePrecision::Int8,
+    ] {
         ticks_allocate_nothing(precision);
     }
 }

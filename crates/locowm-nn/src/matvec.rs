@@ -91,19 +91,56 @@ fn store_block(out: &mut [f32], bi: usize, v: &[f32; BLOCK], b: &[f32]) {
     }
 }
 
-/// [`matvec_bias_f16`] without SIMD intrinsics (same summation order).
+/// [`matvec_bias_f16`] without SIMD intrinsics (same summation order), compiled for the CPU's
+/// best instruction set through pulp's dispatch: with AVX2 and FMA, LLVM vectorises the
+/// branch-free conversion and `mul_add` becomes one fused multiply-add, where outside a
+/// dispatch `mul_add` is a libm call (a 2.5 ms tick on a machine without AVX-512, session 12).
 fn matvec_f16_portable(out: &mut [f32], packed: &[u16], x: &[f32], b: &[f32]) {
-    let n = x.len();
-    for bi in 0..b.len().div_ceil(BLOCK) {
-        let mut acc = [[0.0f32; BLOCK]; 4];
-        for (k, xk) in x.iter().enumerate() {
-            let w = &packed[(bi * n + k) * BLOCK..(bi * n + k + 1) * BLOCK];
+    pulp::Arch::new().dispatch(MatvecF16 { out, packed, x, b });
+}
+
+/// The body of [`matvec_f16_portable`] as a `pulp::WithSimd`.
+struct MatvecF16<'a> {
+    out: &'a mut [f32],
+    packed: &'a [u16],
+    x: &'a [f32],
+    b: &'a [f32],
+}
+
+impl pulp::WithSimd for MatvecF16<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let Self { out, packed, x, b } = self;
+        let n = x.len();
+        let (xq, xr) = x.split_at(n - n % 4);
+        #[inline(always)]
+        fn fma16(a: &mut [f32; BLOCK], w: &[u16], xk: f32) {
             for l in 0..BLOCK {
-                acc[k % 4][l] = f16_to_f32(w[l]).mul_add(*xk, acc[k % 4][l]);
+                a[l] = f16_to_f32(w[l]).mul_add(xk, a[l]);
             }
         }
-        let v: [f32; BLOCK] = std::array::from_fn(|l| (acc[0][l] + acc[1][l]) + (acc[2][l] + acc[3][l]));
-        store_block(out, bi, &v, b);
+        for bi in 0..b.len().div_ceil(BLOCK) {
+            let blk = &packed[bi * n * BLOCK..(bi + 1) * n * BLOCK];
+            let (wq, wr) = blk.split_at(xq.len() * BLOCK);
+            // accumulator k mod 4, as the AVX-512 kernel
+            let (mut a0, mut a1, mut a2, mut a3) = ([0.0f32; BLOCK], [0.0f32; BLOCK], [0.0f32; BLOCK], [0.0f32; BLOCK]);
+            for (w4, x4) in wq.chunks_exact(4 * BLOCK).zip(xq.chunks_exact(4)) {
+                fma16(&mut a0, &w4[..BLOCK], x4[0]);
+                fma16(&mut a1, &w4[BLOCK..2 * BLOCK], x4[1]);
+                fma16(&mut a2, &w4[2 * BLOCK..3 * BLOCK], x4[2]);
+                fma16(&mut a3, &w4[3 * BLOCK..], x4[3]);
+            }
+            for (k, (w1, xk)) in wr.chunks_exact(BLOCK).zip(xr).enumerate() {
+                match k {
+                    0 => fma16(&mut a0, w1, *xk),
+                    1 => fma16(&mut a1, w1, *xk),
+                    _ => fma16(&mut a2, w1, *xk),
+                }
+            }
+            let v: [f32; BLOCK] = std::array::from_fn(|l| (a0[l] + a1[l]) + (a2[l] + a3[l]));
+            store_block(out, bi, &v, b);
+        }
     }
 }
 
@@ -167,6 +204,224 @@ impl pulp::NullaryFnOnce for MatvecF16V4<'_> {
     }
 }
 
+/// Widest layer input the 8-bit kernel takes: 1024 × 127 × 16383 stays inside an i32.
+pub const INT8_MAX_FAN_IN: usize = 1024;
+/// The largest magnitude of a quantised input (15 bits, so two products and their sum fit
+/// `pmaddwd`'s i32 and 1024 of them fit the accumulator).
+const X_LEVELS: f32 = 16383.0;
+
+/// One layer's weights in 8 bits with a scale per output row (`w ≈ scale[r] · q`, the row's
+/// largest magnitude mapped to 127), packed for [`matvec_bias_int8`]: for each block of 16
+/// output rows (the last padded with zero rows) and each pair of inputs (2k, 2k + 1; an odd
+/// width padded with a zero column), 32 bytes: rows 0–7 of the block, each its two weights,
+/// then rows 8–15.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Int8Layer {
+    q: Vec<i8>,
+    scale: Vec<f32>,
+    pairs: usize,
+}
+
+/// `t` rounded half away from zero, by truncation (no libm call outside a SIMD dispatch).
+#[inline(always)]
+fn round_half_away(t: f32) -> i32 {
+    (t + 0.5f32.copysign(t)) as i32
+}
+
+/// Quantises `w` (`rows × n`, row-major, finite, `n ≤ INT8_MAX_FAN_IN`) per row.
+pub(crate) fn pack_int8(w: &[f32], rows: usize, n: usize) -> Int8Layer {
+    let pairs = n.div_ceil(2);
+    let blocks = rows.div_ceil(BLOCK);
+    let mut q = vec![0i8; blocks * pairs * 2 * BLOCK];
+    let mut scale = vec![0.0f32; rows];
+    for r in 0..rows {
+        let row = &w[r * n..(r + 1) * n];
+        let max = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        scale[r] = max / 127.0;
+        if max == 0.0 {
+            continue;
+        }
+        let inv = 127.0 / max;
+        let (bi, half, lane) = (r / BLOCK, (r % BLOCK) / 8, r % 8);
+        for (k, &v) in row.iter().enumerate() {
+            let (p, j) = (k / 2, k % 2);
+            q[((bi * pairs + p) * 2 + half) * 16 + lane * 2 + j] = round_half_away(v * inv).clamp(-127, 127) as i8;
+        }
+    }
+    Int8Layer { q, scale, pairs }
+}
+
+impl Int8Layer {
+    /// The weights the kernel computes with, `scale[r] · q[r][k]`, row-major (for tests and the
+    /// error bound).
+    pub(crate) fn dequantised(&self, rows: usize, n: usize) -> Vec<f32> {
+        let mut w = vec![0.0f32; rows * n];
+        for r in 0..rows {
+            let (bi, half, lane) = (r / BLOCK, (r % BLOCK) / 8, r % 8);
+            for k in 0..n {
+                let (p, j) = (k / 2, k % 2);
+                w[r * n + k] =
+                    self.scale[r] * f32::from(self.q[((bi * self.pairs + p) * 2 + half) * 16 + lane * 2 + j]);
+            }
+        }
+        w
+    }
+}
+
+/// `out = W·x + b` with `W` quantised by [`pack_int8`] and `x` quantised per call to 15 bits
+/// by its largest magnitude: the products are summed exactly in i32, so every path (AVX2's
+/// `pmaddwd`, or portable code) gives the same bits; then `y = acc · (scale_r · s_x) + b`.
+/// A non-finite input gives a non-finite output (all NaN), as the f32 kernel would.
+pub(crate) fn matvec_bias_int8(out: &mut [f32], layer: &Int8Layer, x: &[f32], b: &[f32]) {
+    debug_assert!(x.len() <= INT8_MAX_FAN_IN && layer.pairs == x.len().div_ceil(2));
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        simd.vectorize(Int8LayerV3 { simd, out, layer, x, b });
+        return;
+    }
+    int8_layer(out, layer, x, b, int8_block_portable);
+}
+
+/// The whole layer around a block kernel (inlined into the SIMD dispatch, so the input's
+/// quantisation vectorises too).
+#[inline(always)]
+fn int8_layer(
+    out: &mut [f32],
+    layer: &Int8Layer,
+    x: &[f32],
+    b: &[f32],
+    mut block: impl FnMut(&mut [i32; BLOCK], &[i8], &[i32]),
+) {
+    let n = x.len();
+    if n == 0 {
+        out.copy_from_slice(b);
+        return;
+    }
+    let (mut max, mut finite) = (0.0f32, true);
+    for v in x {
+        finite &= v.is_finite();
+        max = max.max(v.abs());
+    }
+    if !finite {
+        out.fill(f32::NAN);
+        return;
+    }
+    // input pairs as packed i16s (low half x_2k, high half x_2k+1), as pmaddwd reads them
+    let mut xp = [0i32; INT8_MAX_FAN_IN / 2];
+    let s_x = max / X_LEVELS;
+    if max > 0.0 {
+        let inv = X_LEVELS / max;
+        let (xe, xo) = x.split_at(n - n % 2);
+        for (p, v) in xp.iter_mut().zip(xe.chunks_exact(2)) {
+            let (lo, hi) = (round_half_away(v[0] * inv), round_half_away(v[1] * inv));
+            *p = (hi << 16) | (lo & 0xffff);
+        }
+        if let Some(&v) = xo.first() {
+            xp[n / 2] = round_half_away(v * inv) & 0xffff;
+        }
+    }
+    let xp = &xp[..layer.pairs];
+    let mut acc = [0i32; BLOCK];
+    let stride = layer.pairs * 2 * BLOCK;
+    for (bi, blk) in layer
+        .q
+        .chunks_exact(stride.max(1))
+        .enumerate()
+        .take(b.len().div_ceil(BLOCK))
+    {
+        block(&mut acc, blk, xp);
+        let lo = bi * BLOCK;
+        for (l, o) in out[lo..(lo + BLOCK).min(b.len())].iter_mut().enumerate() {
+            *o = acc[l] as f32 * (layer.scale[lo + l] * s_x) + b[lo + l];
+        }
+    }
+}
+
+/// One block's 16 exact sums, in plain integer arithmetic.
+fn int8_block_portable(acc: &mut [i32; BLOCK], blk: &[i8], xp: &[i32]) {
+    acc.fill(0);
+    for (w32, &pair) in blk.chunks_exact(2 * BLOCK).zip(xp) {
+        let (x0, x1) = (i32::from(pair as i16), pair >> 16);
+        for (half, w16) in w32.chunks_exact(16).enumerate() {
+            for lane in 0..8 {
+                acc[half * 8 + lane] += i32::from(w16[2 * lane]) * x0 + i32::from(w16[2 * lane + 1]) * x1;
+            }
+        }
+    }
+}
+
+/// One block's 16 exact sums with AVX2: per input pair, the block's 16 × 2 weights widened to
+/// i16 and `pmaddwd` against the broadcast pair.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn int8_block_v3(simd: pulp::x86::V3, acc: &mut [i32; BLOCK], blk: &[i8], xp: &[i32]) {
+    use core::arch::x86_64::{__m128i, __m256i};
+    let (a2, a) = (simd.avx2, simd.avx);
+    let load = |c: &[i8]| -> __m256i {
+        let c: [i8; 16] = c.try_into().expect("16 bytes");
+        a2._mm256_cvtepi8_epi16(pulp::cast::<[i8; 16], __m128i>(c))
+    };
+    // two pairs per step into four accumulators (even and odd pairs), added at the end:
+    // integer sums, so the order is free
+    let z = a._mm256_setzero_si256();
+    let (mut lo0, mut hi0, mut lo1, mut hi1) = (z, z, z, z);
+    let (w2, wr) = blk.split_at(blk.len() - blk.len() % (4 * BLOCK));
+    for (w64, p2) in w2.chunks_exact(4 * BLOCK).zip(xp.chunks_exact(2)) {
+        let (x0, x1) = (a._mm256_set1_epi32(p2[0]), a._mm256_set1_epi32(p2[1]));
+        lo0 = a2._mm256_add_epi32(lo0, a2._mm256_madd_epi16(load(&w64[..16]), x0));
+        hi0 = a2._mm256_add_epi32(hi0, a2._mm256_madd_epi16(load(&w64[16..32]), x0));
+        lo1 = a2._mm256_add_epi32(lo1, a2._mm256_madd_epi16(load(&w64[32..48]), x1));
+        hi1 = a2._mm256_add_epi32(hi1, a2._mm256_madd_epi16(load(&w64[48..]), x1));
+    }
+    if let (Some(w32), Some(&pair)) = (wr.get(..2 * BLOCK), xp.last().filter(|_| !wr.is_empty())) {
+        let xv = a._mm256_set1_epi32(pair);
+        lo0 = a2._mm256_add_epi32(lo0, a2._mm256_madd_epi16(load(&w32[..16]), xv));
+        hi0 = a2._mm256_add_epi32(hi0, a2._mm256_madd_epi16(load(&w32[16..]), xv));
+    }
+    let (lo, hi) = (a2._mm256_add_epi32(lo0, lo1), a2._mm256_add_epi32(hi0, hi1));
+    let lo: [i32; 8] = pulp::cast(lo);
+    let hi: [i32; 8] = pulp::cast(hi);
+    acc[..8].copy_from_slice(&lo);
+    acc[8..].copy_from_slice(&hi);
+}
+
+#[cfg(target_arch = "x86_64")]
+struct Int8LayerV3<'a> {
+    simd: pulp::x86::V3,
+    out: &'a mut [f32],
+    layer: &'a Int8Layer,
+    x: &'a [f32],
+    b: &'a [f32],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for Int8LayerV3<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn call(self) {
+        let Self { simd, out, layer, x, b } = self;
+        int8_layer(out, layer, x, b, |acc, blk, xp| int8_block_v3(simd, acc, blk, xp));
+    }
+}
+
+/// [`int8_block`]'s two paths, for the test that they agree.
+#[cfg(test)]
+fn int8_block(acc: &mut [i32; BLOCK], blk: &[i8], xp: &[i32]) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        struct One<'a>(pulp::x86::V3, &'a mut [i32; BLOCK], &'a [i8], &'a [i32]);
+        impl pulp::NullaryFnOnce for One<'_> {
+            type Output = ();
+            fn call(self) {
+                int8_block_v3(self.0, self.1, self.2, self.3)
+            }
+        }
+        simd.vectorize(One(simd, acc, blk, xp));
+        return;
+    }
+    int8_block_portable(acc, blk, xp);
+}
+
 /// `x` rounded to the nearest IEEE half (ties to even), as its bits.
 pub fn f16_bits(x: f32) -> u16 {
     half::f16::from_f32(x).to_bits()
@@ -219,6 +474,68 @@ mod tests {
             reference(&mut want, &w, &x, &b);
             assert!(close(&got, &want), "{rows}×{n}");
             assert_eq!(got, again);
+        }
+    }
+
+    /// 8-bit weights: the f64 result on the dequantised weights and the quantised input, to
+    /// the input's 15-bit rounding; AVX2 and portable sums are the same integers; zero and
+    /// non-finite inputs.
+    #[test]
+    fn int8_kernel_is_w_x_on_its_quantised_weights() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(10);
+        for (rows, n) in [(512, 262), (45, 278), (3, 5), (16, 7), (17, 1), (9, 2)] {
+            let (w, x, b) = (random(rows * n, &mut rng), random(n, &mut rng), random(rows, &mut rng));
+            let layer = pack_int8(&w, rows, n);
+            let deq = layer.dequantised(rows, n);
+            // per weight within half a quantisation step of its row
+            for r in 0..rows {
+                for k in 0..n {
+                    assert!(
+                        (deq[r * n + k] - w[r * n + k]).abs() <= 0.5001 * layer.scale[r],
+                        "{r},{k}"
+                    );
+                }
+            }
+            let (mut got, mut want) = (vec![0.0; rows], vec![0.0; rows]);
+            matvec_bias_int8(&mut got, &layer, &x, &b);
+            reference(&mut want, &deq, &x, &b);
+            let xmax = x.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            for r in 0..rows {
+                let l1: f32 = (0..n).map(|k| deq[r * n + k].abs()).sum();
+                // the input rounding: at most half of max|x| / 16383 per element
+                let bound = l1 * 0.5 * xmax / 16383.0 + 1e-5 * (1.0 + want[r].abs());
+                assert!(
+                    (got[r] - want[r]).abs() <= bound,
+                    "{rows}×{n} row {r}: {} vs {}",
+                    got[r],
+                    want[r]
+                );
+            }
+            // the SIMD and portable block sums agree exactly
+            let mut xp = vec![0i32; n.div_ceil(2)];
+            for (p, v) in xp.iter_mut().enumerate() {
+                // extreme and mixed-sign pairs: ±16383 in either half
+                let (lo, hi) = match p % 3 {
+                    0 => (16383, -16383),
+                    1 => (-16383, 16383),
+                    _ => ((p as i32 * 37) % 16383, (p as i32 * -91) % 16383),
+                };
+                *v = (hi << 16) | (lo & 0xffff);
+            }
+            for bi in 0..rows.div_ceil(BLOCK) {
+                let blk = &layer.q[bi * layer.pairs * 2 * BLOCK..(bi + 1) * layer.pairs * 2 * BLOCK];
+                let (mut fast, mut slow) = ([0i32; BLOCK], [0i32; BLOCK]);
+                int8_block(&mut fast, blk, &xp);
+                int8_block_portable(&mut slow, blk, &xp);
+                assert_eq!(fast, slow, "{rows}×{n} block {bi}");
+            }
+            let mut zero = vec![1.0; rows];
+            matvec_bias_int8(&mut zero, &layer, &vec![0.0; n], &b);
+            assert_eq!(zero, b, "a zero input gives the bias");
+            let mut bad = x.clone();
+            bad[n / 2] = f32::INFINITY;
+            matvec_bias_int8(&mut got, &layer, &bad, &b);
+            assert!(got.iter().all(|v| v.is_nan()), "a non-finite input is not hidden");
         }
     }
 

@@ -62,9 +62,17 @@ pub struct Mlp {
     params: Vec<f32>,
     /// `(weight offset, bias offset)` into `params` for each layer.
     offsets: Vec<(usize, usize)>,
-    /// Each layer's weights rounded to IEEE half and packed for the batch-1 kernel
-    /// ([`InferencePrecision::F16`]), read by [`Mlp::forward_one`]; `None` in f32 mode.
-    half: Option<Vec<Vec<u16>>>,
+    /// Each layer's weights rounded to IEEE half or quantised to 8 bits and packed for the
+    /// batch-1 kernels ([`InferencePrecision::F16`], [`InferencePrecision::Int8`]), read by
+    /// [`Mlp::forward_one`]; `None` in f32 mode.
+    packed: Option<Packed>,
+}
+
+/// The reduced-precision copies [`Mlp::forward_one`] reads.
+#[derive(Clone, Debug, PartialEq)]
+enum Packed {
+    F16(Vec<Vec<u16>>),
+    Int8(Vec<crate::matvec::Int8Layer>),
 }
 
 /// What [`Mlp::forward_one`] reads its weights from.
@@ -75,8 +83,15 @@ pub enum InferencePrecision {
     #[default]
     F32,
     /// The weights rounded to IEEE half (biases and arithmetic stay f32): half the bytes per
-    /// control step, so a deploy tick's three networks fit one core's L2 cache.
+    /// control step. Fast where the CPU converts halves in hardware (AVX-512); with AVX2 only
+    /// the conversion costs more than the bytes it saves.
     F16,
+    /// The weights quantised to 8 bits with one scale per output row, each layer's input to
+    /// 15 bits by its largest magnitude, the products summed exactly in 32-bit integers
+    /// (AVX2's `pmaddwd`), then scaled back to f32 and the f32 bias added: a quarter of the
+    /// bytes, the same bits on every CPU, and an error set by the 8-bit weights
+    /// (docs/results.md reports it on recorded ticks). Layer inputs up to 1024 wide.
+    Int8,
 }
 
 /// Scratch for batched forward and backward passes, sized once for a maximum batch.
@@ -161,7 +176,7 @@ impl Mlp {
             sizes: config.sizes.clone(),
             params,
             offsets,
-            half: None,
+            packed: None,
         }
     }
 
@@ -180,7 +195,7 @@ impl Mlp {
             sizes: sizes.to_vec(),
             params,
             offsets,
-            half: None,
+            packed: None,
         })
     }
 
@@ -207,7 +222,7 @@ impl Mlp {
     /// All parameters, flat and mutable (for an optimiser). Returns the network to
     /// [`InferencePrecision::F32`], as a half copy would go stale.
     pub fn params_mut(&mut self) -> &mut [f32] {
-        self.half = None;
+        self.packed = None;
         &mut self.params
     }
     /// Layer `l`'s weight `[out, in]` (row-major) and bias `[out]`.
@@ -218,7 +233,7 @@ impl Mlp {
     }
     /// Mutable view of layer `l`'s weight and bias (returns the network to f32 inference).
     pub fn layer_mut(&mut self, l: usize) -> (&mut [f32], &mut [f32]) {
-        self.half = None;
+        self.packed = None;
         let (wo, bo) = self.offsets[l];
         let out = self.sizes[l + 1];
         let (w, b) = self.params[wo..bo + out].split_at_mut(bo - wo);
@@ -597,34 +612,77 @@ impl Mlp {
     /// naming the layer and index; the f32 parameters, batched passes and training are
     /// untouched, and any write to the parameters returns the network to `F32`.
     pub fn set_inference_precision(&mut self, p: InferencePrecision) -> Result<(), NnError> {
-        self.half = match p {
-            InferencePrecision::F32 => None,
-            InferencePrecision::F16 => {
-                for l in 0..self.num_layers() {
-                    let (w, _) = self.layer(l);
-                    if let Some(i) = w.iter().position(|v| !(v.abs() <= 65504.0)) {
-                        return Err(NnError::Config {
-                            what: format!("layer {l} weight {i}"),
-                            reason: format!("{} is outside half precision's finite range", w[i]),
-                        });
-                    }
-                }
-                Some(
-                    (0..self.num_layers())
-                        .map(|l| crate::matvec::pack_f16(self.layer(l).0, self.sizes[l + 1], self.sizes[l]))
-                        .collect(),
-                )
-            }
+        if p == InferencePrecision::F32 {
+            self.packed = None;
+            return Ok(());
+        }
+        let (limit, what) = match p {
+            InferencePrecision::Int8 => (f32::MAX, "an 8-bit weight must be a finite number"),
+            _ => (65504.0, "outside half precision's finite range"),
         };
+        for l in 0..self.num_layers() {
+            let (w, _) = self.layer(l);
+            if let Some(i) = w.iter().position(|v| !(v.abs() <= limit)) {
+                return Err(NnError::Config {
+                    what: format!("layer {l} weight {i}"),
+                    reason: format!("{} is {what}", w[i]),
+                });
+            }
+            if p == InferencePrecision::Int8 && self.sizes[l] > crate::matvec::INT8_MAX_FAN_IN {
+                return Err(NnError::Config {
+                    what: format!("layer {l}"),
+                    reason: format!(
+                        "{} inputs; 8-bit inference takes at most {}",
+                        self.sizes[l],
+                        crate::matvec::INT8_MAX_FAN_IN
+                    ),
+                });
+            }
+        }
+        let layers = 0..self.num_layers();
+        let shape = |l: usize| (self.layer(l).0, self.sizes[l + 1], self.sizes[l]);
+        self.packed = Some(match p {
+            InferencePrecision::Int8 => Packed::Int8(
+                layers
+                    .map(|l| {
+                        let (w, rows, n) = shape(l);
+                        crate::matvec::pack_int8(w, rows, n)
+                    })
+                    .collect(),
+            ),
+            _ => Packed::F16(
+                layers
+                    .map(|l| {
+                        let (w, rows, n) = shape(l);
+                        crate::matvec::pack_f16(w, rows, n)
+                    })
+                    .collect(),
+            ),
+        });
         Ok(())
     }
 
     /// What [`Mlp::forward_one`] reads its weights from.
     pub fn inference_precision(&self) -> InferencePrecision {
-        if self.half.is_some() {
-            InferencePrecision::F16
-        } else {
-            InferencePrecision::F32
+        match self.packed {
+            None => InferencePrecision::F32,
+            Some(Packed::F16(_)) => InferencePrecision::F16,
+            Some(Packed::Int8(_)) => InferencePrecision::Int8,
+        }
+    }
+
+    /// Each layer's weights as the batch-1 path computes with them: the f32 parameters, or
+    /// their half or 8-bit copies converted back (row-major, per layer).
+    pub fn inference_weights(&self, l: usize) -> Vec<f32> {
+        let (w, _) = self.layer(l);
+        let (rows, n) = (self.sizes[l + 1], self.sizes[l]);
+        match &self.packed {
+            None => w.to_vec(),
+            Some(Packed::F16(_)) => w
+                .iter()
+                .map(|&v| crate::matvec::f16_to_f32(crate::matvec::f16_bits(v)))
+                .collect(),
+            Some(Packed::Int8(q)) => q[l].dequantised(rows, n),
         }
     }
 
@@ -644,9 +702,10 @@ impl Mlp {
             let (before, after) = ws.acts.split_at_mut(l);
             let input: &[f32] = if l == 0 { x } else { &before[l - 1][..fan_in] };
             let out = &mut after[0][..fan_out];
-            match &self.half {
+            match &self.packed {
                 None => crate::matvec::matvec_bias(out, w, input, b),
-                Some(h) => crate::matvec::matvec_bias_f16(out, &h[l], input, b),
+                Some(Packed::F16(h)) => crate::matvec::matvec_bias_f16(out, &h[l], input, b),
+                Some(Packed::Int8(q)) => crate::matvec::matvec_bias_int8(out, &q[l], input, b),
             }
             if l < last {
                 for v in out.iter_mut() {

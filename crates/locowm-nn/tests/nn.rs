@@ -110,6 +110,54 @@ fn half_precision_inference() {
     assert_eq!(m.inference_precision(), F32);
 }
 
+/// 8-bit inference: the batch-1 pass reads the quantised weights (close to f32; equal to f32
+/// arithmetic on the dequantised weights up to the 15-bit input rounding), the f32 parameters
+/// and batched passes are untouched, and a non-finite weight or a layer wider than the kernel
+/// takes is refused by name.
+#[test]
+fn int8_inference() {
+    use locowm_nn::InferencePrecision::{F32, Int8};
+    let mut m = net(&[262, 512, 256, 128, 16], 4);
+    let x = inputs(262, 5);
+    let mut ws = m.workspace(1);
+    let exact = m.forward_one(&x, &mut ws).to_vec();
+    let params = m.params().to_vec();
+    m.set_inference_precision(Int8).unwrap();
+    assert_eq!(m.inference_precision(), Int8);
+    assert_eq!(m.params(), &params[..]);
+    let q = m.forward_one(&x, &mut ws).to_vec();
+    let again = m.forward_one(&x, &mut ws).to_vec();
+    assert_eq!(q, again, "deterministic");
+    let err = exact.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let scale = exact.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+    assert!(
+        err > 0.0 && err < 0.02 * scale.max(1.0),
+        "8-bit error {err} (outputs up to {scale})"
+    );
+    // the same network with its weights replaced by the dequantised ones, in f32
+    let mut deq = m.clone();
+    for l in 0..m.num_layers() {
+        let w = m.inference_weights(l);
+        deq.layer_mut(l).0.copy_from_slice(&w);
+    }
+    assert_eq!(deq.inference_precision(), F32);
+    let on_deq = deq.forward_one(&x, &mut deq.workspace(1)).to_vec();
+    let rounding = q.iter().zip(&on_deq).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(
+        rounding < err / 4.0,
+        "input rounding {rounding} against weight rounding {err}"
+    );
+    let batched = m.forward(&x, 1, &mut m.workspace(1), Parallelism::Seq).to_vec();
+    assert!(batched.iter().zip(&exact).all(|(a, b)| (a - b).abs() < 1e-5));
+    m.layer_mut(2).0[3] = f32::NAN;
+    let e = m.set_inference_precision(Int8).unwrap_err().to_string();
+    assert!(e.contains("layer 2 weight 3") && e.contains("finite"), "{e}");
+    let mut wide = net(&[1025, 4], 1);
+    let e = wide.set_inference_precision(Int8).unwrap_err().to_string();
+    assert!(e.contains("layer 0") && e.contains("1025") && e.contains("1024"), "{e}");
+    assert_eq!(wide.inference_precision(), F32);
+}
+
 #[test]
 fn parallel_forward_and_backward_equal_sequential() {
     // two hidden layers, input gradients, and a batch that is no multiple of the backward's

@@ -297,8 +297,8 @@ impl SubstatePredictor for WorldModel {
         if let Some(n) = &self.input_norm {
             n.apply(&mut self.input);
         }
-        if batch == 1 && self.net.inference_precision() == locowm_nn::InferencePrecision::F16 {
-            // half weights, as `locowm_adapter::MlpController` takes them
+        if batch == 1 && self.net.inference_precision() != locowm_nn::InferencePrecision::F32 {
+            // half or 8-bit weights, as `locowm_adapter::MlpController` takes them
             out.copy_from_slice(self.net.forward_one(&self.input, &mut self.ws));
             return;
         }
