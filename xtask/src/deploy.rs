@@ -1,4 +1,5 @@
-//! `cargo xtask deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap]`: the deploy
+//! `cargo xtask deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap]
+//! [--precision f32|f16|int8]`: the deploy
 //! runtime (`locowm_deploy::Runtime`) against the simulator at 50 Hz, raw sensor frames only
 //! (`locowm_eval::deploy_sim`).
 
@@ -20,6 +21,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let scenario = flags.value("--scenario")?.map(PathBuf::from);
     let ticks: Option<usize> = flags.parsed("--ticks")?;
     let record = flags.value("--record")?.map(PathBuf::from);
+    let precision = crate::eval::precision_flag(&mut flags)?;
     flags.finish()?;
     let sc = match &scenario {
         Some(p) => DeployScenario::load(&crate::paths::resolve(p)?).map_err(anyhow::Error::msg)?,
@@ -29,7 +31,11 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     if ticks == 0 || ticks > 1_000_000 {
         bail!("--ticks must be 1..=1000000");
     }
-    let mut rt = locowm_deploy::Runtime::load(&controller, locowm_deploy::RuntimeConfig::default())?;
+    let cfg = locowm_deploy::RuntimeConfig {
+        precision,
+        ..Default::default()
+    };
+    let mut rt = locowm_deploy::Runtime::load(&controller, cfg)?;
     let model = RobotModel::load(&default_urdf())?;
     let mut robot = SimRobot::new(sc.env(model));
     let t0 = std::time::Instant::now();

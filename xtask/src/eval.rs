@@ -10,10 +10,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use locowm_eval::checkpoint::{LoadedController, Verify, load_controller};
+use locowm_eval::checkpoint::{LoadedController, Verify, load_controller_with};
 use locowm_eval::protocol::{EvalOptions, MAX_TRIALS};
 use locowm_eval::report::Suite;
 use locowm_eval::suite::run_suite;
+use locowm_nn::InferencePrecision;
 use locowm_sim::{RobotModel, default_urdf};
 
 use crate::Flags;
@@ -116,9 +117,18 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
 
 /// Loads every checkpoint before running anything, so a bad one fails fast.
 pub(crate) fn load_all(controllers: &[(Option<String>, PathBuf)], verify: Verify) -> Result<Vec<LoadedController>> {
+    load_all_with(controllers, verify, InferencePrecision::F32)
+}
+
+/// [`load_all`] with the networks' batch-1 passes in `precision`.
+pub(crate) fn load_all_with(
+    controllers: &[(Option<String>, PathBuf)],
+    verify: Verify,
+    precision: InferencePrecision,
+) -> Result<Vec<LoadedController>> {
     let mut loaded = Vec::new();
     for (label, dir) in controllers {
-        let mut c = load_controller(dir, verify)?;
+        let mut c = load_controller_with(dir, verify, precision)?;
         if let Some(l) = label {
             c.label = l.clone();
         }
@@ -159,7 +169,7 @@ pub(crate) fn evaluate(
 }
 
 /// `cargo xtask task-return --controller <dir> [--controller <label>=<dir> …] [--config
-/// FILE] [--robots N] [--steps N] [--seed S]`: each controller's deterministic return on the
+/// FILE] [--robots N] [--steps N] [--seed S] [--precision f32|f16|int8]`: each controller's deterministic return on the
 /// training task of a profile (default: Stage 2's transport task,
 /// `configs/stage2-quick.toml`), so an adapter can be compared with its base policy on the
 /// task it was trained on.
@@ -180,12 +190,13 @@ pub(crate) fn task_return(args: &[String]) -> Result<()> {
     let robots: usize = flags.parsed("--robots")?.unwrap_or(64);
     let steps: usize = flags.parsed("--steps")?.unwrap_or(1000);
     let seed: u64 = flags.parsed("--seed")?.unwrap_or(7);
+    let precision = precision_flag(&mut flags)?;
     flags.finish()?;
     if !(1..=MAX_TRIALS).contains(&robots) || !(1..=100_000).contains(&steps) {
         bail!("--robots must be 1..={MAX_TRIALS} and --steps 1..=100000");
     }
     let env = locowm_train::stage2::Stage2Profile::from_toml_file(&crate::paths::resolve(&config)?)?.env;
-    let mut loaded = load_all(&controllers, Verify::Manifest)?;
+    let mut loaded = load_all_with(&controllers, Verify::Manifest, precision)?;
     let model = RobotModel::load(&default_urdf())?;
     println!("| Method | reward / step | episodes | episode return |\n|---|---:|---:|---:|");
     for c in &mut loaded {
@@ -207,10 +218,21 @@ pub(crate) fn task_return(args: &[String]) -> Result<()> {
         );
     }
     eprintln!(
-        "{robots} robots × {steps} steps, seed {seed}, task of {}",
-        config.display()
+        "{robots} robots × {steps} steps, seed {seed}, task of {}, {} weights",
+        config.display(),
+        precision.name()
     );
     Ok(())
+}
+
+/// `--precision f32|f16|int8` (default f32): what the networks' batch-1 passes read.
+pub(crate) fn precision_flag(flags: &mut Flags) -> Result<InferencePrecision> {
+    match flags.value("--precision")? {
+        None => Ok(InferencePrecision::F32),
+        Some(s) => {
+            InferencePrecision::from_name(&s).with_context(|| format!("--precision {s}: expected f32, f16 or int8"))
+        }
+    }
 }
 
 #[cfg(test)]
@@ -232,6 +254,8 @@ mod tests {
         let e = |a: &[&str]| crate::error_of(run, a);
         assert!(e(&[]).contains("--suite"));
         assert!(e(&["--suite", "moon"]).contains("expected terrain, success, flat, accel or push"));
+        let tr = crate::error_of(task_return, &["--controller", "x", "--precision", "f8"]);
+        assert!(tr.contains("--precision f8: expected f32, f16 or int8"), "{tr}");
         let push = |extra: &[&str]| {
             let mut a = vec!["--suite", "push", "--controller", "x", "--out", "o"];
             a.extend_from_slice(extra);

@@ -68,9 +68,11 @@ commands:
                       End-to-End: one policy trained from scratch on the transport task (the
                       Stage-1 and Stage-2 budgets combined in the quick profile)
   task-return --controller <dir> [--controller <label>=<dir> ...] [--config FILE] [--robots N]
-              [--steps N] [--seed S]
+              [--steps N] [--seed S] [--precision f32|f16|int8]
                       each controller's deterministic return on a profile's training task
-                      (default the Stage-2 transport task): an adapter against its base policy
+                      (default the Stage-2 transport task): an adapter against its base policy;
+                      --precision runs every network row by row on the batch-1 path with
+                      half or 8-bit weights, as deployment would
   learning-curve --run <dir>
                       redraws a run's learning_curve.png|svg from its log.csv (and
                       validation.csv), in Rust with a bundled font
@@ -85,7 +87,7 @@ commands:
                       booktabs table.tex, and for accel/push the figures (PNG and SVG);
                       --record adds one Foxglove MCAP replay per recorded trial (the first K,
                       default 1, of every condition): link transforms, scene, state
-  deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap]
+  deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap] [--precision f32|f16|int8]
                       the deploy runtime (observation from raw sensor frames, the action
                       path, the watchdog) against the simulator at 50 Hz; a scenario TOML
                       gives terrain, seconds, seed, payload and the command profile;

@@ -103,9 +103,10 @@ impl Controller for MlpController {
         self.net.output_dim()
     }
     fn act(&mut self, obs: &[f32], batch: usize, actions: &mut [f32]) {
-        if batch == 1 && self.net.inference_precision() != InferencePrecision::F32 {
-            // half or 8-bit weights (`Mlp::set_inference_precision`, deployment): the packed batch-1 kernel
-            actions.copy_from_slice(self.net.forward_one(obs, &mut self.ws));
+        if self.net.inference_precision() != InferencePrecision::F32 {
+            // half or 8-bit weights (`Mlp::set_inference_precision`, deployment): the packed
+            // batch-1 kernel, row by row
+            self.net.forward_one_rows(obs, batch, &mut self.ws, actions);
             return;
         }
         if self.ws.capacity() < batch {

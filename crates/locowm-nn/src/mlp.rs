@@ -94,6 +94,25 @@ pub enum InferencePrecision {
     Int8,
 }
 
+impl InferencePrecision {
+    /// Every precision, in the order of their names.
+    pub const ALL: [Self; 3] = [Self::F32, Self::F16, Self::Int8];
+
+    /// The name configs and command lines use (`f32`, `f16`, `int8`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::F16 => "f16",
+            Self::Int8 => "int8",
+        }
+    }
+
+    /// The precision of a [`InferencePrecision::name`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+}
+
 /// Scratch for batched forward and backward passes, sized once for a maximum batch.
 /// Reusing it means a training step allocates nothing.
 #[derive(Clone, Debug)]
@@ -683,6 +702,21 @@ impl Mlp {
                 .map(|&v| crate::matvec::f16_to_f32(crate::matvec::f16_bits(v)))
                 .collect(),
             Some(Packed::Int8(q)) => q[l].dequantised(rows, n),
+        }
+    }
+
+    /// [`Mlp::forward_one`] row by row over `batch` rows of `x` into `out` (`batch × output`):
+    /// how a reduced-precision network ([`Mlp::set_inference_precision`]) serves a batch,
+    /// each row exactly as deployment computes it.
+    ///
+    /// # Panics
+    /// If `x` or `out` is not `batch` rows wide.
+    pub fn forward_one_rows(&self, x: &[f32], batch: usize, ws: &mut MlpWorkspace, out: &mut [f32]) {
+        let (i, o) = (self.input_dim(), self.output_dim());
+        assert_eq!(x.len(), batch * i, "forward_one_rows: input shape");
+        assert_eq!(out.len(), batch * o, "forward_one_rows: output shape");
+        for (xr, yr) in x.chunks_exact(i).zip(out.chunks_exact_mut(o)) {
+            yr.copy_from_slice(self.forward_one(xr, ws));
         }
     }
 

@@ -297,9 +297,10 @@ impl SubstatePredictor for WorldModel {
         if let Some(n) = &self.input_norm {
             n.apply(&mut self.input);
         }
-        if batch == 1 && self.net.inference_precision() != locowm_nn::InferencePrecision::F32 {
-            // half or 8-bit weights, as `locowm_adapter::MlpController` takes them
-            out.copy_from_slice(self.net.forward_one(&self.input, &mut self.ws));
+        if self.net.inference_precision() != locowm_nn::InferencePrecision::F32 {
+            // half or 8-bit weights, row by row on the batch-1 path, as
+            // `locowm_adapter::MlpController` takes them
+            self.net.forward_one_rows(&self.input, batch, &mut self.ws, out);
             return;
         }
         if self.ws.capacity() < batch {
