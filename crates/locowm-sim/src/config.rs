@@ -331,7 +331,8 @@ impl EnvConfig {
     }
 
     /// Actuator delays drawn at reset: whole physics steps `0..n` covering at most
-    /// [`locowm_spec::MAX_ACTUATOR_DELAY_S`] (0–3 steps at 5 ms, 0–1 at 10 ms).
+    /// [`locowm_spec::MAX_ACTUATOR_DELAY_S`] (0–3 steps at 5 ms, 0–1 at 10 ms). The delay line
+    /// holds 4 targets, so below a 5 ms step the delay is cut to 3 steps (under 15 ms).
     pub fn actuator_delay_choices(&self) -> usize {
         ((locowm_spec::MAX_ACTUATOR_DELAY_S / self.physics_dt + 1e-4).floor() as usize + 1).min(4)
     }
