@@ -63,6 +63,11 @@ pub trait Figure {
 /// renamed into place.
 pub fn write_png_svg(stem: &Path, fig: &impl Figure) -> Result<(), FigureError> {
     register_bundled_font();
+    // a suite draws its figures before it writes its tables, into an output folder that may
+    // not exist yet (`reproduce-tables --out <new dir>` failed on the accel figures, session 12)
+    if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| err(dir, e))?;
+    }
     for ext in ["png", "svg"] {
         let path = stem.with_extension(ext);
         let tmp = stem.with_extension(format!("tmp.{ext}"));

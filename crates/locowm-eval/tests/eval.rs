@@ -395,7 +395,8 @@ fn task_return_counts_steps_and_episodes() {
 #[test]
 fn issue_18_accel_suite_on_a_standing_robot() {
     let model = RobotModel::load(&default_urdf()).unwrap();
-    let dir = tempdir("accel");
+    // an output folder that does not exist yet, as `reproduce-tables --out <new dir>` gives
+    let dir = tempdir("accel").join("accel");
     let mut loaded = vec![locowm_eval::checkpoint::LoadedController {
         label: "Stand still".into(),
         dir: dir.clone(),
