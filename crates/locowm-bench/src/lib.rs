@@ -761,31 +761,16 @@ pub fn bench_deploy(
         }
         rows.push(json!({"case": name, "p50_us": l.p50_us, "p99_us": l.p99_us, "max_us": l.max_us}));
     }
-    // what half weights cost in action, on the real base policy and world model
-    let half_error = max_action_difference(
-        &mut locowm(InferencePrecision::F32)?,
-        &mut locowm(InferencePrecision::F16)?,
-        &frames,
-    );
-    if !as_json {
-        eprintln!(
-            "{:>38}: max |a_f16 − a_f32| {half_error:.2e} (raw action units)",
-            "LocoWM half weights"
-        );
+    // what half and 8-bit weights cost in action, on the real base policy and world model
+    let mut out = json!({"bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows});
+    for p in [InferencePrecision::F16, InferencePrecision::Int8] {
+        let error = max_action_difference(&mut locowm(InferencePrecision::F32)?, &mut locowm(p)?, &frames);
+        let (name, label) = (p.name(), format!("LocoWM {} weights", p.name()));
+        if !as_json {
+            eprintln!("{label:>38}: max |a_{name} − a_f32| {error:.2e} (raw action units)");
+        }
+        out[format!("locowm_{}_max_action_error", p.name())] = json!(error);
     }
-    let int8_error = max_action_difference(
-        &mut locowm(InferencePrecision::F32)?,
-        &mut locowm(InferencePrecision::Int8)?,
-        &frames,
-    );
-    if !as_json {
-        eprintln!(
-            "{:>38}: max |a_int8 − a_f32| {int8_error:.2e} (raw action units)",
-            "LocoWM 8-bit weights"
-        );
-    }
-    let mut out = json!({"bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows,
-        "locowm_f16_max_action_error": half_error, "locowm_int8_max_action_error": int8_error});
     if let Some(py) = torch {
         let peer = torch_deploy_peer(py, &actor, &wm, &adapter, &frames)?;
         if !as_json {

@@ -189,6 +189,16 @@ fn long_random_rollout_stays_finite() {
     }
 }
 
+/// A 400 N forward shove for 0.3 s at t = 1 s: enough to tip the payload.
+fn shove() -> locowm_sim::PushEvent {
+    locowm_sim::PushEvent {
+        start_s: 1.0,
+        duration_s: 0.3,
+        force_n: 400.0,
+        direction_deg: 0.0,
+    }
+}
+
 fn with_payload() -> EnvConfig {
     EnvConfig {
         payload: Some(locowm_sim::PayloadConfig::default()),
@@ -233,15 +243,7 @@ fn a_scripted_push_moves_the_base_and_can_tip_the_payload() {
             direction_deg: 90.0,
         }),
     );
-    e.set_push(
-        1,
-        Some(locowm_sim::PushEvent {
-            start_s: 1.0,
-            duration_s: 0.3,
-            force_n: 400.0,
-            direction_deg: 0.0,
-        }),
-    );
+    e.set_push(1, Some(shove()));
     e.reset(5);
     let zeros = vec![0.0f32; 32];
     let (mut peak_vy, mut tipped) = (0.0f32, false);
@@ -505,15 +507,7 @@ fn issue_22_coarse_stepping_keeps_the_payload_checks() {
     assert_eq!(cfg.actuator_delay_choices(), 2, "0 or 10 ms");
     assert_eq!(EnvConfig::default().actuator_delay_choices(), 4, "0–15 ms");
     let mut e = Go2wVecEnv::new(cfg, model(), 2);
-    e.set_push(
-        1,
-        Some(locowm_sim::PushEvent {
-            start_s: 1.0,
-            duration_s: 0.3,
-            force_n: 400.0,
-            direction_deg: 0.0,
-        }),
-    );
+    e.set_push(1, Some(shove()));
     e.reset(5);
     let mut tipped = [false; 2];
     for _ in 0..100 {
