@@ -269,11 +269,16 @@ impl Int8Layer {
 }
 
 /// `out = W·x + b` with `W` quantised by [`pack_int8`] and `x` quantised per call to 15 bits
-/// by its largest magnitude: the products are summed exactly in i32, so every path (AVX2's
+/// by its largest magnitude: the products are summed exactly in i32, so every path (AVX-512 or AVX2
 /// `pmaddwd`, or portable code) gives the same bits; then `y = acc · (scale_r · s_x) + b`.
 /// A non-finite input gives a non-finite output (all NaN), as the f32 kernel would.
 pub(crate) fn matvec_bias_int8(out: &mut [f32], layer: &Int8Layer, x: &[f32], b: &[f32]) {
     debug_assert!(x.len() <= INT8_MAX_FAN_IN && layer.pairs == x.len().div_ceil(2));
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V4::try_new() {
+        simd.vectorize(Int8LayerV4 { simd, out, layer, x, b });
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     if let Some(simd) = pulp::x86::V3::try_new() {
         simd.vectorize(Int8LayerV3 { simd, out, layer, x, b });
@@ -385,6 +390,55 @@ fn int8_block_v3(simd: pulp::x86::V3, acc: &mut [i32; BLOCK], blk: &[i8], xp: &[
     acc[8..].copy_from_slice(&hi);
 }
 
+/// One block's 16 exact sums with AVX-512: per input pair, the block's 32 weights (16 rows ×
+/// 2, the same layout) widened to one vector of i16 and `pmaddwd` against the broadcast pair,
+/// four pairs per step into four accumulators.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn int8_block_v4(simd: pulp::x86::V4, acc: &mut [i32; BLOCK], blk: &[i8], xp: &[i32]) {
+    use core::arch::x86_64::{__m256i, __m512i};
+    let (bw, f) = (simd.avx512bw, simd.avx512f);
+    let load = |c: &[i8]| -> __m512i {
+        let c: [i8; 2 * BLOCK] = c.try_into().expect("32 bytes");
+        bw._mm512_cvtepi8_epi16(pulp::cast::<[i8; 2 * BLOCK], __m256i>(c))
+    };
+    let madd = |w: &[i8], pair: i32| bw._mm512_madd_epi16(load(w), f._mm512_set1_epi32(pair));
+    let z = f._mm512_setzero_si512();
+    let (mut a0, mut a1, mut a2, mut a3) = (z, z, z, z);
+    let (w4, wr) = blk.split_at(blk.len() - blk.len() % (8 * BLOCK));
+    let (x4, xr) = xp.split_at(w4.len() / (2 * BLOCK));
+    for (w, p) in w4.chunks_exact(8 * BLOCK).zip(x4.chunks_exact(4)) {
+        a0 = f._mm512_add_epi32(a0, madd(&w[..2 * BLOCK], p[0]));
+        a1 = f._mm512_add_epi32(a1, madd(&w[2 * BLOCK..4 * BLOCK], p[1]));
+        a2 = f._mm512_add_epi32(a2, madd(&w[4 * BLOCK..6 * BLOCK], p[2]));
+        a3 = f._mm512_add_epi32(a3, madd(&w[6 * BLOCK..], p[3]));
+    }
+    for (w, &p) in wr.chunks_exact(2 * BLOCK).zip(xr) {
+        a0 = f._mm512_add_epi32(a0, madd(w, p));
+    }
+    let sum = f._mm512_add_epi32(f._mm512_add_epi32(a0, a1), f._mm512_add_epi32(a2, a3));
+    *acc = pulp::cast(sum);
+}
+
+#[cfg(target_arch = "x86_64")]
+struct Int8LayerV4<'a> {
+    simd: pulp::x86::V4,
+    out: &'a mut [f32],
+    layer: &'a Int8Layer,
+    x: &'a [f32],
+    b: &'a [f32],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for Int8LayerV4<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn call(self) {
+        let Self { simd, out, layer, x, b } = self;
+        int8_layer(out, layer, x, b, |acc, blk, xp| int8_block_v4(simd, acc, blk, xp));
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 struct Int8LayerV3<'a> {
     simd: pulp::x86::V3,
@@ -404,22 +458,40 @@ impl pulp::NullaryFnOnce for Int8LayerV3<'_> {
     }
 }
 
-/// [`int8_block`]'s two paths, for the test that they agree.
+/// Every SIMD block kernel this CPU can run, each with its name, for the test that they agree
+/// with the portable sums.
 #[cfg(test)]
-fn int8_block(acc: &mut [i32; BLOCK], blk: &[i8], xp: &[i32]) {
+fn int8_block_simd_paths(blk: &[i8], xp: &[i32]) -> Vec<(&'static str, [i32; BLOCK])> {
+    #[allow(unused_mut)]
+    let mut got = Vec::new();
     #[cfg(target_arch = "x86_64")]
-    if let Some(simd) = pulp::x86::V3::try_new() {
-        struct One<'a>(pulp::x86::V3, &'a mut [i32; BLOCK], &'a [i8], &'a [i32]);
-        impl pulp::NullaryFnOnce for One<'_> {
+    {
+        struct V4One<'a>(pulp::x86::V4, &'a mut [i32; BLOCK], &'a [i8], &'a [i32]);
+        impl pulp::NullaryFnOnce for V4One<'_> {
+            type Output = ();
+            fn call(self) {
+                int8_block_v4(self.0, self.1, self.2, self.3)
+            }
+        }
+        struct V3One<'a>(pulp::x86::V3, &'a mut [i32; BLOCK], &'a [i8], &'a [i32]);
+        impl pulp::NullaryFnOnce for V3One<'_> {
             type Output = ();
             fn call(self) {
                 int8_block_v3(self.0, self.1, self.2, self.3)
             }
         }
-        simd.vectorize(One(simd, acc, blk, xp));
-        return;
+        if let Some(simd) = pulp::x86::V4::try_new() {
+            let mut acc = [0i32; BLOCK];
+            simd.vectorize(V4One(simd, &mut acc, blk, xp));
+            got.push(("AVX-512", acc));
+        }
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            let mut acc = [0i32; BLOCK];
+            simd.vectorize(V3One(simd, &mut acc, blk, xp));
+            got.push(("AVX2", acc));
+        }
     }
-    int8_block_portable(acc, blk, xp);
+    got
 }
 
 /// `x` rounded to the nearest IEEE half (ties to even), as its bits.
@@ -483,7 +555,7 @@ mod tests {
     #[test]
     fn int8_kernel_is_w_x_on_its_quantised_weights() {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(10);
-        for (rows, n) in [(512, 262), (45, 278), (3, 5), (16, 7), (17, 1), (9, 2)] {
+        for (rows, n) in [(512, 262), (45, 278), (3, 5), (16, 7), (17, 1), (9, 2), (20, 10), (33, 12), (16, 16)] {
             let (w, x, b) = (random(rows * n, &mut rng), random(n, &mut rng), random(rows, &mut rng));
             let layer = pack_int8(&w, rows, n);
             let deq = layer.dequantised(rows, n);
@@ -524,10 +596,11 @@ mod tests {
             }
             for bi in 0..rows.div_ceil(BLOCK) {
                 let blk = &layer.q[bi * layer.pairs * 2 * BLOCK..(bi + 1) * layer.pairs * 2 * BLOCK];
-                let (mut fast, mut slow) = ([0i32; BLOCK], [0i32; BLOCK]);
-                int8_block(&mut fast, blk, &xp);
+                let mut slow = [0i32; BLOCK];
                 int8_block_portable(&mut slow, blk, &xp);
-                assert_eq!(fast, slow, "{rows}×{n} block {bi}");
+                for (path, fast) in int8_block_simd_paths(blk, &xp) {
+                    assert_eq!(fast, slow, "{path}: {rows}×{n} block {bi}");
+                }
             }
             let mut zero = vec![1.0; rows];
             matvec_bias_int8(&mut zero, &layer, &vec![0.0; n], &b);
