@@ -61,6 +61,7 @@ at_both_steps!(
     recovers_from_a_lateral_push,
     wheel_and_ground_materials_multiply,
     the_robot_stands_on_a_bridge_block,
+    rolls_over_standing_astride_a_bridge_edge,
 );
 
 /// The collider is the sampled map: ray casts onto it hit where `height_at` says.
@@ -304,6 +305,30 @@ fn the_robot_stands_on_a_bridge_block(dt: f32) {
     let fz = mean_wheel_load(&mut w);
     let mg = w.mass() * 9.81;
     assert!((fz - mg).abs() < 0.02 * mg, "the block carries {fz} of m·g {mg}");
+}
+
+/// Standing still astride the one-sided bridge's edge (evaluation lane column 12, tier 25 %:
+/// the +y half 6.5 cm higher) the robot rolls over onto its low side, as MuJoCo does
+/// (`bench/python/mujoco_stand.py assets/go2w.urdf 1.5 0.0625`: dropped from 0.4975 m above the
+/// bridge top centred on the edge, roll 90° at 1.0 s).
+fn rolls_over_standing_astride_a_bridge_edge(dt: f32) {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let g = TerrainGrid::eval_lanes();
+    let map = g.build();
+    let ground = Ground::from_heightmap(&map);
+    let (cx, cy) = g.tile_centre(0, 12);
+    // 0.25 × 0.25 m, on the height field's 5 mm vertical grid: 0.065 m
+    let (rise, low) = (map.height_at(cx, cy + 0.5), map.height_at(cx, cy - 0.5));
+    assert!((rise - 0.0625).abs() <= 0.0025 && low == 0.0, "the edge at the tile centre: {rise} / {low}");
+    let mut w = World::new(&model, &ground, &physics_at(dt), Actuation::default(), 0.0);
+    let pose = Pose::from_translation(Vector::new(cx, cy, rise + 0.4975));
+    w.reset_state(pose, Vector::ZERO, Vector::ZERO, &Actuation::default().q0, &[0.0; 16]);
+    settle(&mut w, 1.0);
+    let (_, roll) = pitch_roll(&w);
+    println!("astride the bridge edge at {dt} s steps: roll {:.1}° at 1.0 s", roll.to_degrees());
+    // the high (+y) side lifts, so the roll about +x is positive; MuJoCo 90°, ours 91.1° at
+    // 5 ms and 97.9° at 10 ms (docs/results.md, physics checks)
+    assert!(roll.to_degrees() > 60.0, "roll {}° at 1.0 s", roll.to_degrees());
 }
 
 /// locowm-spec's joint limits (what deployment clamps to) are the URDF's.
