@@ -555,7 +555,17 @@ mod tests {
     #[test]
     fn int8_kernel_is_w_x_on_its_quantised_weights() {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(10);
-        for (rows, n) in [(512, 262), (45, 278), (3, 5), (16, 7), (17, 1), (9, 2), (20, 10), (33, 12), (16, 16)] {
+        for (rows, n) in [
+            (512, 262),
+            (45, 278),
+            (3, 5),
+            (16, 7),
+            (17, 1),
+            (9, 2),
+            (20, 10),
+            (33, 12),
+            (16, 16),
+        ] {
             let (w, x, b) = (random(rows * n, &mut rng), random(n, &mut rng), random(rows, &mut rng));
             let layer = pack_int8(&w, rows, n);
             let deq = layer.dequantised(rows, n);

@@ -319,13 +319,19 @@ fn rolls_over_standing_astride_a_bridge_edge(dt: f32) {
     let (cx, cy) = g.tile_centre(0, 12);
     // 0.25 × 0.25 m, on the height field's 5 mm vertical grid: 0.065 m
     let (rise, low) = (map.height_at(cx, cy + 0.5), map.height_at(cx, cy - 0.5));
-    assert!((rise - 0.0625).abs() <= 0.0025 && low == 0.0, "the edge at the tile centre: {rise} / {low}");
+    assert!(
+        (rise - 0.0625).abs() <= 0.0025 && low == 0.0,
+        "the edge at the tile centre: {rise} / {low}"
+    );
     let mut w = World::new(&model, &ground, &physics_at(dt), Actuation::default(), 0.0);
     let pose = Pose::from_translation(Vector::new(cx, cy, rise + 0.4975));
     w.reset_state(pose, Vector::ZERO, Vector::ZERO, &Actuation::default().q0, &[0.0; 16]);
     settle(&mut w, 1.0);
     let (_, roll) = pitch_roll(&w);
-    println!("astride the bridge edge at {dt} s steps: roll {:.1}° at 1.0 s", roll.to_degrees());
+    println!(
+        "astride the bridge edge at {dt} s steps: roll {:.1}° at 1.0 s",
+        roll.to_degrees()
+    );
     // the high (+y) side lifts, so the roll about +x is positive; MuJoCo 90°, ours 91.1° at
     // 5 ms and 97.9° at 10 ms (docs/results.md, physics checks)
     assert!(roll.to_degrees() > 60.0, "roll {}° at 1.0 s", roll.to_degrees());
