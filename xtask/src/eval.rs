@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use locowm_eval::checkpoint::{LoadedController, Verify, load_controller_with};
-use locowm_eval::protocol::{EvalOptions, MAX_TRIALS};
+use locowm_eval::protocol::{CurriculumStart, EvalOptions, MAX_TRIALS};
 use locowm_eval::report::Suite;
 use locowm_eval::suite::run_suite;
 use locowm_nn::InferencePrecision;
@@ -169,10 +169,11 @@ pub(crate) fn evaluate(
 }
 
 /// `cargo xtask task-return --controller <dir> [--controller <label>=<dir> …] [--config
-/// FILE] [--robots N] [--steps N] [--seed S] [--precision f32|f16|int8]`: each controller's deterministic return on the
-/// training task of a profile (default: Stage 2's transport task,
-/// `configs/stage2-quick.toml`), so an adapter can be compared with its base policy on the
-/// task it was trained on.
+/// FILE] [--robots N] [--steps N] [--seed S] [--curriculum start|top] [--precision f32|f16|int8]`: each
+/// controller's deterministic return on the training task of a profile (default: Stage 2's
+/// transport task, `configs/stage2-quick.toml`), so an adapter can be compared with its base
+/// policy on the task it was trained on, with the curricula where training starts them
+/// (default) or at their top.
 pub(crate) fn task_return(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
     let mut controllers = Vec::new();
@@ -190,6 +191,12 @@ pub(crate) fn task_return(args: &[String]) -> Result<()> {
     let robots: usize = flags.parsed("--robots")?.unwrap_or(64);
     let steps: usize = flags.parsed("--steps")?.unwrap_or(1000);
     let seed: u64 = flags.parsed("--seed")?.unwrap_or(7);
+    let curriculum = match flags.value("--curriculum")? {
+        None => CurriculumStart::Start,
+        Some(s) => {
+            CurriculumStart::from_name(&s).with_context(|| format!("--curriculum {s}: expected start or top"))?
+        }
+    };
     let precision = precision_flag(&mut flags)?;
     flags.finish()?;
     if !(1..=MAX_TRIALS).contains(&robots) || !(1..=100_000).contains(&steps) {
@@ -205,6 +212,7 @@ pub(crate) fn task_return(args: &[String]) -> Result<()> {
             c.controller.as_mut(),
             model.clone(),
             &env,
+            curriculum,
             robots,
             steps,
             seed,
@@ -218,8 +226,9 @@ pub(crate) fn task_return(args: &[String]) -> Result<()> {
         );
     }
     eprintln!(
-        "{robots} robots × {steps} steps, seed {seed}, task of {}, {} weights",
+        "{robots} robots × {steps} steps, seed {seed}, task of {} with the curricula at their {}, {} weights",
         config.display(),
+        curriculum.name(),
         precision.name()
     );
     Ok(())

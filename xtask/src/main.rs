@@ -68,9 +68,11 @@ commands:
                       End-to-End: one policy trained from scratch on the transport task (the
                       Stage-1 and Stage-2 budgets combined in the quick profile)
   task-return --controller <dir> [--controller <label>=<dir> ...] [--config FILE] [--robots N]
-              [--steps N] [--seed S] [--precision f32|f16|int8]
+              [--steps N] [--seed S] [--curriculum start|top] [--precision f32|f16|int8]
                       each controller's deterministic return on a profile's training task
                       (default the Stage-2 transport task): an adapter against its base policy;
+                      --curriculum top starts at the full command ranges on random terrain
+                      rows (default: where training starts, level 0.1 on the easiest row);
                       --precision runs every network row by row on the batch-1 path with
                       half or 8-bit weights, as deployment would
   learning-curve --run <dir>

@@ -499,9 +499,44 @@ pub fn run_success(
         .collect())
 }
 
+/// Where a task-return measurement puts the training task's curricula (command ranges and
+/// terrain rows) at its start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CurriculumStart {
+    /// Where training starts: command level 0.1 (|vx| ≤ 0.1 m/s in transport) on the easiest
+    /// terrain row. One 20 s episode per robot mostly stays there.
+    #[default]
+    Start,
+    /// Where a long run settles: the full command ranges and a random terrain row per robot
+    /// ([`Go2wVecEnv::set_curriculum_top`]).
+    Top,
+}
+
+impl CurriculumStart {
+    /// The name used in configs and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Start => "start",
+            Self::Top => "top",
+        }
+    }
+
+    /// Parses [`Self::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "start" => Some(Self::Start),
+            "top" => Some(Self::Top),
+            _ => None,
+        }
+    }
+}
+
 /// A controller's return on a training task, measured with its deterministic actions.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TaskReturn {
+    /// Where the curricula started.
+    pub curriculum: CurriculumStart,
     /// Robots.
     pub robots: usize,
     /// Control steps per robot.
@@ -518,12 +553,15 @@ pub struct TaskReturn {
 
 /// The return of `controller` on the task `cfg` describes (e.g. Stage 2's transport
 /// training task): `robots` robots for `steps` control steps from `seed`, the controller's
-/// own (mean) actions, the task's rewards as PPO sees them. Compares a Stage-2 adapter with
-/// its base policy on the task it was trained on.
+/// own (mean) actions, the task's rewards as PPO sees them, with the curricula starting at
+/// `curriculum`. Compares a Stage-2 adapter with its base policy on the task it was trained
+/// on.
+#[allow(clippy::too_many_arguments)]
 pub fn run_task_return(
     controller: &mut dyn Controller,
     model: RobotModel,
     cfg: &EnvConfig,
+    curriculum: CurriculumStart,
     robots: usize,
     steps: usize,
     seed: u64,
@@ -535,6 +573,9 @@ pub fn run_task_return(
     };
     check(controller, &opts)?;
     let mut env = Go2wVecEnv::new(cfg.clone(), model, robots);
+    if curriculum == CurriculumStart::Top {
+        env.set_curriculum_top(seed);
+    }
     env.reset(seed);
     let mut actions = vec![0.0f32; robots * ACTIONS];
     let (mut total, mut running) = (0.0f64, vec![0.0f64; robots]);
@@ -556,6 +597,7 @@ pub fn run_task_return(
     }
     let episodes = finished.len();
     Ok(TaskReturn {
+        curriculum,
         robots,
         steps,
         seed,

@@ -379,7 +379,17 @@ fn task_return_counts_steps_and_episodes() {
         ..Default::default()
     };
     let mut calls = 0;
-    let r = locowm_eval::protocol::run_task_return(&mut Stand, model, &cfg, 2, 60, 3, &mut |_, _| calls += 1).unwrap();
+    let r = locowm_eval::protocol::run_task_return(
+        &mut Stand,
+        model,
+        &cfg,
+        locowm_eval::protocol::CurriculumStart::Start,
+        2,
+        60,
+        3,
+        &mut |_, _| calls += 1,
+    )
+    .unwrap();
     assert_eq!((r.robots, r.steps, r.episodes, calls), (2, 60, 4, 60));
     assert!(r.reward_per_step.is_finite() && r.episode_return.is_finite(), "{r:?}");
     assert!(

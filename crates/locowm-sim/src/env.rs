@@ -110,6 +110,18 @@ pub struct FinishedEpisode {
     pub term_sums: [f32; RewardTerm::ALL.len()],
 }
 
+/// The curriculum state averaged over a vector environment's robots
+/// ([`Go2wVecEnv::curriculum`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CurriculumState {
+    /// Mean command level of (vx, vy, ωz), each in `[0.1, 1]` (1 for an axis without one).
+    pub command_level: [f32; 3],
+    /// Mean terrain row, `0..terrain_rows`.
+    pub terrain_row: f32,
+    /// Rows of the terrain grid.
+    pub terrain_rows: usize,
+}
+
 /// Typed per-step information.
 #[derive(Clone, Debug, Default)]
 pub struct StepInfo {
@@ -626,6 +638,55 @@ impl Go2wVecEnv {
     /// Terrain column (evaluation condition) of environment `i`.
     pub fn column(&self, i: usize) -> usize {
         self.envs[i].origin.col
+    }
+
+    /// The curriculum state averaged over the environments: the command level per axis
+    /// (`[0.1, 1]`; an axis without a curriculum reads 1) and the terrain row (0 = easiest),
+    /// with the number of rows. Training logs it, so that a falling return can be told apart
+    /// from a rising difficulty.
+    pub fn curriculum(&self) -> CurriculumState {
+        // summed in f64, so that equal levels average to themselves
+        let n = self.envs.len().max(1) as f64;
+        let mut level = [0.0f64; 3];
+        let mut row = 0.0f64;
+        for e in &self.envs {
+            for (a, l) in level.iter_mut().enumerate() {
+                *l += f64::from(if e.sampler.curriculum[a] {
+                    e.sampler.level[a]
+                } else {
+                    1.0
+                });
+            }
+            row += e.origin.row as f64;
+        }
+        CurriculumState {
+            command_level: level.map(|l| (l / n) as f32),
+            terrain_row: (row / n) as f32,
+            terrain_rows: self.terrain.grid.rows,
+        }
+    }
+
+    /// Puts every environment at the top of both curricula, the state a long training run
+    /// settles in: command levels 1 (the task's full ranges) and a terrain row drawn uniformly
+    /// from `seed` per environment (the reference sends robots that finish the top row to a
+    /// random row). It takes effect at the next [`Self::reset`]; the curricula then move on
+    /// as in training. Evaluation grids (fixed tiers per column) keep their rows.
+    pub fn set_curriculum_top(&mut self, seed: u64) {
+        let eval_grid = self.terrain.grid.column_tier.is_some();
+        let rows = self.terrain.grid.rows;
+        for (i, e) in self.envs.iter_mut().enumerate() {
+            for a in 0..3 {
+                if e.sampler.curriculum[a] {
+                    e.sampler.level[a] = 1.0;
+                    e.sampler.prev_level[a] = 1.0;
+                }
+            }
+            if !eval_grid && rows > 1 {
+                let mut rng = EnvRng::seed_from_u64(env_seed(seed ^ 0x544f_505f_524f_5753, i));
+                let row = rng.random_range(0..rows);
+                e.origin = Self::origin_for(&self.terrain, row, e.origin.col);
+            }
+        }
     }
 
     /// Control steps since environment `i`'s episode began.

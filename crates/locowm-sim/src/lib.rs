@@ -21,9 +21,9 @@ mod world;
 
 pub use config::{EnvConfig, Randomization, Task, TerrainChoice};
 pub use env::{
-    ACTIONS, BaseKinematics, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, FinishedEpisode, Go2wVecEnv, HISTORY,
-    IDEAL_GRAVITY_DEAD_BAND, IDEAL_GRAVITY_GAIN, POLICY_OBS, PushEvent, SCAN_POINTS, StepInfo, StepOutput, VecEnvState,
-    WM_TARGET, lowpass_alpha,
+    ACTIONS, BaseKinematics, CRITIC_OBS_LOCOMOTION, CRITIC_OBS_TRANSPORT, CurriculumState, FinishedEpisode, Go2wVecEnv,
+    HISTORY, IDEAL_GRAVITY_DEAD_BAND, IDEAL_GRAVITY_GAIN, POLICY_OBS, PushEvent, SCAN_POINTS, StepInfo, StepOutput,
+    VecEnvState, WM_TARGET, lowpass_alpha,
 };
 pub use world::{
     Actuation, Ground, LinkInfo, LinkShape, PLATFORM_TOP_Z, PayloadConfig, PayloadRanges, PayloadStatus,

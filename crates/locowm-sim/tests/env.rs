@@ -525,3 +525,55 @@ fn issue_22_coarse_stepping_keeps_the_payload_checks() {
         "{e}"
     );
 }
+
+/// The curriculum state starts where training starts (transport: command level 0.1 on vx and
+/// ωz, 1 on vy which has none; every robot on row 0), and `set_curriculum_top` puts every robot
+/// at the full command ranges and on a random row of the transport grid, which the next reset
+/// uses: commands drawn then exceed level 0.1's |vx| ≤ 0.1 m/s (read after the 50-step zero
+/// start; bang-bang commands ignore the levels), and robots spawn on harder rows (further along +x, where rows are laid).
+#[test]
+fn curriculum_state_and_its_top() {
+    let cfg = quiet(Task::Transport, TerrainChoice::Transport);
+    let mut e = Go2wVecEnv::new(cfg, model(), 40);
+    e.reset(3);
+    let c = e.curriculum();
+    assert_eq!(
+        (c.command_level, c.terrain_row, c.terrain_rows),
+        ([0.1, 1.0, 0.1], 0.0, 10)
+    );
+    let row0_x: Vec<f32> = (0..40).map(|i| e.origin(i)[0]).collect();
+    // the command is held at zero for the first 50 steps of an episode
+    let zeros = vec![0.0f32; 40 * 16];
+    for _ in 0..51 {
+        e.step(&zeros);
+    }
+    // level 0.1 draws |vx| ≤ 0.1; only bang-bang commands (5 %, which ignore the levels) and
+    // none else go beyond
+    let beyond = (0..40).filter(|&i| e.command(i)[0].abs() > 0.1 + 1e-6).count();
+    assert!(beyond <= 6, "{beyond} of 40 commands beyond level 0.1's range");
+    e.set_curriculum_top(3);
+    e.reset(3);
+    let c = e.curriculum();
+    assert_eq!(c.command_level, [1.0, 1.0, 1.0]);
+    for _ in 0..51 {
+        e.step(&zeros);
+    }
+    // 40 uniform draws from 0..10: the mean is 4.5 ± 0.45 (one sd); far outside means no draw
+    assert!((2.5..6.5).contains(&c.terrain_row), "{c:?}");
+    let fast = (0..40).filter(|&i| e.command(i)[0].abs() > 0.2).count();
+    eprintln!("beyond 0.1 at the start: {beyond}; beyond 0.2 at the top: {fast}");
+    assert!(
+        fast >= 10,
+        "only {fast} of 40 commands above 0.2 m/s at the full ranges"
+    );
+    let moved = (0..40).filter(|&i| e.origin(i)[0] > row0_x[i] + 1.0).count();
+    assert!(moved >= 20, "only {moved} of 40 robots spawn on a harder row");
+    // the same seed gives the same rows
+    let mut f = Go2wVecEnv::new(quiet(Task::Transport, TerrainChoice::Transport), model(), 40);
+    f.set_curriculum_top(3);
+    f.reset(3);
+    assert_eq!(
+        (0..40).map(|i| f.origin(i)).collect::<Vec<_>>(),
+        (0..40).map(|i| e.origin(i)).collect::<Vec<_>>()
+    );
+}

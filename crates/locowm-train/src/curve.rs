@@ -33,9 +33,10 @@ fn points(table: &LogTable, x: &str, y: &str) -> Vec<(f64, f64)> {
 
 /// Draws `stem.png` and `stem.svg`: mean return, episode length, the stage's own panel (Stage
 /// 1: the substate models' held-out R²; Stage 2: the residual's RMS), action std, learning rate,
-/// and (with `validation`, the run's
-/// `validation.csv`) the validation tracking error with the selected iteration marked, each
-/// against the iteration. Non-finite values are left out.
+/// the curricula (logs that have them), and (with `validation`, the run's `validation.csv`)
+/// the validation tracking error with the selected iteration marked, or under the task-return
+/// rule the tracking error and the task returns, each against the iteration, in two rows of
+/// three or four panels. Non-finite values are left out.
 pub fn learning_curve(table: &LogTable, validation: Option<&LogTable>, stem: &Path) -> Result<(), TrainError> {
     register_bundled_font();
     let it = "iteration";
@@ -100,6 +101,19 @@ pub fn learning_curve(table: &LogTable, validation: Option<&LogTable>, stem: &Pa
             },
         );
     }
+    // logs written before the curricula were logged have no such columns
+    if table.column("cmd_level_x").is_some() {
+        panels.push(Panel {
+            title: "curricula: command level vx (blue), terrain row / top row (red)",
+            series: vec![
+                (points(table, it, "cmd_level_x"), "", BLUE),
+                (points(table, it, "terrain_level"), "", RED),
+            ],
+            clip: Some((0.0, 1.0)),
+            log: false,
+            mark: None,
+        });
+    }
     if let Some(v) = validation {
         let pts = points(v, it, "e_track_mean");
         let falls = v.column("falls").unwrap_or_default();
@@ -109,17 +123,36 @@ pub fn learning_curve(table: &LogTable, validation: Option<&LogTable>, stem: &Pa
             .filter(|(_, f)| **f == 0.0)
             .min_by(|a, b| a.0.1.total_cmp(&b.0.1))
             .map(|(p, _)| p.0);
+        let task = v.column("task_return_start").is_some();
         panels.push(Panel {
-            title: "validation: flat tracking RMS (m/s), selected dashed",
+            title: if task {
+                "validation: flat tracking RMS (m/s)"
+            } else {
+                "validation: flat tracking RMS (m/s), selected dashed"
+            },
             series: vec![(pts, "", BLUE)],
             clip: None,
             log: false,
-            mark: best,
+            mark: (!task).then_some(best).flatten(),
         });
+        if task {
+            panels.push(Panel {
+                title: "validation: task return, curricula at start (blue) / top (red)",
+                series: vec![
+                    (points(v, it, "task_return_start"), "", BLUE),
+                    (points(v, it, "task_return_top"), "", RED),
+                ],
+                clip: None,
+                log: false,
+                mark: None,
+            });
+        }
     }
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    let size = (1500, 860);
+    // two rows of panels, three or four columns
+    let columns = panels.len().div_ceil(2).max(3);
+    let size = (500 * columns as u32, 860);
     draw(BitMapBackend::new(&png, size).into_drawing_area(), &panels).map_err(|e| figure_err(&png, e))?;
     draw(SVGBackend::new(&svg, size).into_drawing_area(), &panels).map_err(|e| figure_err(&svg, e))?;
     Ok(())
@@ -133,7 +166,7 @@ type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::Er
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, panels: &[Panel]) -> DrawResult<DB> {
     root.fill(&WHITE)?;
-    let areas = root.split_evenly((2, 3));
+    let areas = root.split_evenly((2, panels.len().div_ceil(2).max(3)));
     for (p, area) in panels.iter().zip(areas.iter()) {
         let series: Vec<Series> = p
             .series

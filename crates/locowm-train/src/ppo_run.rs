@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use locowm_adapter::Controller;
 use locowm_adapter::checkpoint::{Manifest, Selection};
-use locowm_eval::protocol::{EvalOptions, run_flat, run_task_return};
+use locowm_eval::protocol::{CurriculumStart, EvalOptions, run_flat, run_task_return};
 use locowm_ppo::{ActorCritic, Checkpoint, IterationLog, OnPolicyRunner};
 use locowm_sim::RobotModel;
 
@@ -22,8 +22,10 @@ use crate::sim_env::{SimEnv, SimStepInfo};
 /// run may differ from an uninterrupted one of the same seed and thread count (issue 19).
 pub const WALL_CLOCK_COLUMNS: [&str; 4] = ["collect_s", "learn_s", "samples_per_s", "wm_s"];
 
-/// The log columns every PPO run writes, before a stage's own.
-pub const PPO_COLUMNS: [&str; 15] = [
+/// The log columns every PPO run writes, before a stage's own. The last three are the
+/// curricula after each rollout: the mean command level of vx and ωz (0.1–1) and the mean
+/// terrain row as a fraction of the top row (0–1).
+pub const PPO_COLUMNS: [&str; 18] = [
     "iteration",
     "env_steps",
     "mean_return",
@@ -39,7 +41,14 @@ pub const PPO_COLUMNS: [&str; 15] = [
     "learn_s",
     "samples_per_s",
     "nonfinite_resets",
+    "cmd_level_x",
+    "cmd_level_yaw",
+    "terrain_level",
 ];
+
+/// The columns `validation.csv` adds under `rule = "task-return"`: the deterministic task
+/// return with the curricula at their start and at their top (NaN where not measured).
+pub const TASK_RETURN_COLUMNS: [&str; 2] = ["task_return_start", "task_return_top"];
 
 /// The name of the runner's state file inside `checkpoint/` (with `.env` and
 /// `.episodes.json` beside it).
@@ -169,7 +178,8 @@ pub const SELECTION_RULE: &str =
     "lowest mean flat-ground tracking RMS over select.speeds with no fall, checked at every checkpoint";
 /// The task-return rule, in words.
 pub const TASK_RETURN_RULE: &str = "highest deterministic training-task return of the mean policy \
-     (select.task_robots robots × select.task_steps steps from select.seed), checked every select.every iterations";
+     (select.task_robots robots × select.task_steps steps from select.seed, curricula at select.task_curriculum), \
+     checked every select.every iterations";
 
 impl SelectRule {
     /// The rule in words, as manifests record it.
@@ -209,6 +219,10 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
     let val_cols: Vec<String> = (0..sel.speeds.len()).map(|k| format!("e_track_speed{k}")).collect();
     let mut val_header = vec!["iteration", "e_track_mean", "falls"];
     val_header.extend(val_cols.iter().map(String::as_str));
+    let task_rule = sel.rule == SelectRule::TaskReturn;
+    if task_rule {
+        val_header.extend(TASK_RETURN_COLUMNS);
+    }
     // validation rows carry the iteration count of their checkpoint
     let mut val = if sel.speeds.is_empty() {
         None
@@ -254,6 +268,18 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
             log.samples_per_s.into(),
             log.nonfinite_resets.into(),
         ];
+        // the curricula after the rollout: a falling return at a rising difficulty is no slide
+        let c = runner.env.inner.curriculum();
+        let terrain_level = if c.terrain_rows > 1 {
+            c.terrain_row / (c.terrain_rows - 1) as f32
+        } else {
+            0.0
+        };
+        row.extend([
+            Cell::from(c.command_level[0]),
+            c.command_level[2].into(),
+            terrain_level.into(),
+        ]);
         row.extend(step.cells);
         csv.append(&row)?;
         progress.advance(runner.iteration, &log.summary());
@@ -292,37 +318,51 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
             let v = validate(hooks.controller(runner).as_mut(), model, sel)?;
             let mut row: Vec<Cell> = vec![runner.iteration.into(), v.score.into(), v.falls.into()];
             row.extend(v.per_speed.iter().map(|&e| Cell::from(e)));
-            val.append(&row)?;
-            val.flush()?;
             progress.say(&format!(
                 "validation (flat, speeds {:?}): tracking RMS {:.3} m/s, {} fall(s)",
                 sel.speeds, v.score, v.falls,
             ));
+            // the task return from both curriculum states, when due (NaN cells otherwise)
+            let due = task_rule
+                && (sel.every.is_none_or(|k| runner.iteration.is_multiple_of(k))
+                    || runner.iteration == settings.iterations);
+            let mut returns = [f32::NAN; 2];
+            if due {
+                for (k, start) in [CurriculumStart::Start, CurriculumStart::Top].into_iter().enumerate() {
+                    let r = run_task_return(
+                        hooks.controller(runner).as_mut(),
+                        model.clone(),
+                        runner.env.inner.config(),
+                        start,
+                        sel.task_robots,
+                        sel.task_steps,
+                        sel.seed,
+                        &mut |_, _| {},
+                    )?;
+                    progress.say(&format!(
+                        "task return, curricula at their {} ({} robots × {} steps, seed {}): {:.3} over {} episodes",
+                        start.name(),
+                        sel.task_robots,
+                        sel.task_steps,
+                        sel.seed,
+                        r.episode_return,
+                        r.episodes
+                    ));
+                    returns[k] = r.episode_return;
+                }
+            }
+            if task_rule {
+                row.extend(returns.map(Cell::from));
+            }
+            val.append(&row)?;
+            val.flush()?;
             // the rule's score at this checkpoint, if it is measured here; a NaN never passes
             let score = match sel.rule {
                 SelectRule::FlatTracking => (v.falls == 0).then_some(v.score),
-                SelectRule::TaskReturn => {
-                    let due = sel.every.is_none_or(|k| runner.iteration.is_multiple_of(k))
-                        || runner.iteration == settings.iterations;
-                    if due {
-                        let r = run_task_return(
-                            hooks.controller(runner).as_mut(),
-                            model.clone(),
-                            runner.env.inner.config(),
-                            sel.task_robots,
-                            sel.task_steps,
-                            sel.seed,
-                            &mut |_, _| {},
-                        )?;
-                        progress.say(&format!(
-                            "task return ({} robots × {} steps, seed {}): {:.3} over {} episodes",
-                            sel.task_robots, sel.task_steps, sel.seed, r.episode_return, r.episodes
-                        ));
-                        Some(r.episode_return)
-                    } else {
-                        None
-                    }
-                }
+                SelectRule::TaskReturn => due.then_some(match sel.task_curriculum {
+                    CurriculumStart::Start => returns[0],
+                    CurriculumStart::Top => returns[1],
+                }),
             }
             .filter(|s| s.is_finite());
             let better = score.is_some_and(|s| best.is_none_or(|b| sel.rule.better(s, b)));

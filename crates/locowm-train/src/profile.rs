@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use locowm_eval::protocol::CurriculumStart;
 use locowm_ppo::PpoConfig;
 use locowm_sim::EnvConfig;
 use serde::{Deserialize, Serialize};
@@ -165,6 +166,16 @@ pub struct SelectConfig {
     /// this (and the last); `None`: every checkpoint.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub every: Option<u64>,
+    /// `rule = "task-return"`: where the measured task starts its curricula. `start` (the
+    /// default): where training starts (command level 0.1, the easiest terrain row); `top`:
+    /// the full command ranges on random rows, where a long run settles. Both are measured and
+    /// logged in `validation.csv`; this picks the one `best/` is kept by.
+    #[serde(default, skip_serializing_if = "is_start")]
+    pub task_curriculum: CurriculumStart,
+}
+
+fn is_start(c: &CurriculumStart) -> bool {
+    *c == CurriculumStart::Start
 }
 
 /// The score `best/` is kept by.
@@ -498,6 +509,15 @@ mod tests {
         check("[select]\nkeep_every = 0\n", "select.keep_every");
         check("[select]\nrule = \"task-return\"\n", "select.speeds");
         check("[select]\nrule = \"best\"\n", "unknown variant");
+        check("[select]\ntask_curriculum = \"middle\"\n", "unknown variant");
+        check("[select]\ntask_curriculum = 1\n", "task_curriculum");
+        let top = format!("{BASE}[select]\nspeeds = [1.0]\nrule = \"task-return\"\ntask_curriculum = \"top\"\n");
+        let p = Profile::from_toml_str(&top, "p.toml").unwrap();
+        assert_eq!(p.select.task_curriculum, CurriculumStart::Top);
+        assert_eq!(
+            Profile::from_toml_str(BASE, "p.toml").unwrap().select.task_curriculum,
+            CurriculumStart::Start
+        );
         check(
             "[select]\nspeeds = [1.0]\nrule = \"task-return\"\ntask_steps = 0\n",
             "select.task_steps",

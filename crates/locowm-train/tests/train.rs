@@ -586,6 +586,25 @@ fn stage2_smoke_learns_and_resumes() {
     let sel = Manifest::read(&dir.join("best")).unwrap().selection.unwrap();
     assert!(sel.rule.contains("training-task return"), "{sel:?}");
     assert!(sel.task_return.is_some_and(f32::is_finite), "{sel:?}");
+    // both curriculum states are measured at every checkpoint; best/ holds the highest return
+    // from the start (the default `select.task_curriculum`)
+    let val = LogTable::read(&dir.join("validation.csv")).unwrap();
+    let start = val.column("task_return_start").unwrap();
+    let top = val.column("task_return_top").unwrap();
+    assert!(
+        start.len() == 3 && start.iter().chain(&top).all(|r| r.is_finite()),
+        "{start:?} {top:?}"
+    );
+    assert_ne!(start, top, "the full command ranges are another task");
+    let max = start.iter().copied().fold(f64::MIN, f64::max);
+    assert!(
+        (f64::from(sel.task_return.unwrap()) - max).abs() < 1e-4 * max.abs().max(1.0),
+        "{sel:?} {start:?}"
+    );
+    // the curricula are logged each iteration, in their ranges (one terrain row: level 0)
+    let level = log.column("cmd_level_x").unwrap();
+    assert!(level.iter().all(|l| (0.099..=1.0).contains(l)), "{level:?}");
+    assert!(log.column("terrain_level").unwrap().iter().all(|&l| l == 0.0));
     let (obs, _) = transport_obs(2);
     let mut c = best.controller;
     let mut a = vec![0.0; 32];
