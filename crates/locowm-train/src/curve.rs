@@ -188,29 +188,27 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, panel
             (x.max(q.0), a.min(q.1), b.max(q.1))
         });
         let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
-        let pad = ((hi - lo) * 0.05).max(1e-6);
+        // a constant series (a capped learning rate) gets a visible band around its value
+        let pad = if hi - lo > 1e-9 {
+            (hi - lo) * 0.05
+        } else {
+            0.05 * hi.abs().max(1e-3)
+        };
         // enough decimals that neighbouring labels differ
-        let decimals = (2.0 - (hi - lo).max(1e-9).log10().floor()).clamp(0.0, 8.0) as usize;
+        let decimals = (2.0 - (hi - lo + 2.0 * pad).log10().floor()).clamp(0.0, 8.0) as usize;
         let mut chart = ChartBuilder::on(area)
             .caption(p.title, (FONT_FAMILY, 18))
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(64)
             .build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad))?;
-        let log = p.log;
         chart
             .configure_mesh()
             .x_desc("iteration")
             .x_label_formatter(&|x| format!("{x:.0}"))
             .label_style((FONT_FAMILY, 13))
             .axis_desc_style((FONT_FAMILY, 13))
-            .y_label_formatter(&|y| {
-                if log {
-                    format!("{y:.1}")
-                } else {
-                    format!("{y:.decimals$}")
-                }
-            })
+            .y_label_formatter(&|y| format!("{y:.decimals$}"))
             .draw()?;
         for (pts, label, colour) in series {
             let s = chart.draw_series(LineSeries::new(pts, &colour))?;
