@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use locowm_adapter::checkpoint::{CheckpointDir, Manifest, Variant, Verify, react_forecast};
 use locowm_adapter::{Controller, ResidualController};
+use locowm_eval::protocol::CurriculumStart;
 use locowm_nn::{DiagGaussian, Mlp, MlpConfig, MlpWorkspace, NnError, Parallelism, Rng, SeedableRng, TensorFile};
 use locowm_ppo::{ActorCritic, Checkpoint, IterationLog, OnPolicyRunner, PpoConfig};
 use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, Task};
@@ -47,6 +48,16 @@ pub struct Stage2Run {
     /// Initial σ of the action distribution (log σ starts at its log: 0 for 1.0).
     #[serde(default = "one")]
     pub init_std: f32,
+    /// Where the curricula start: `"start"` (the reference: command level 0.1 on the easiest
+    /// terrain row) or `"top"` (the full command ranges, a random terrain row per robot, where
+    /// the reference's 80,000-iteration runs settle: [`Go2wVecEnv::set_curriculum_top`]). They
+    /// move on from there as in training either way (docs/decisions.md, "Stage 2").
+    #[serde(default, skip_serializing_if = "is_start")]
+    pub curriculum: CurriculumStart,
+}
+
+fn is_start(c: &CurriculumStart) -> bool {
+    *c == CurriculumStart::Start
 }
 
 fn adapter_hidden() -> Vec<usize> {
@@ -551,7 +562,12 @@ impl Ctx<'_> {
     ) -> Result<LoopOutcome, TrainError> {
         let p = self.profile;
         let r = &p.run;
-        let env = SimEnv::new(Go2wVecEnv::new(p.env.clone(), self.robot.clone(), r.num_envs));
+        let mut vec_env = Go2wVecEnv::new(p.env.clone(), self.robot.clone(), r.num_envs);
+        if r.curriculum == CurriculumStart::Top {
+            // before the runner's first reset, which applies it; a resume restores the curricula
+            vec_env.set_curriculum_top(r.seed ^ 0x70F);
+        }
+        let env = SimEnv::new(vec_env);
         let mut rng = Rng::seed_from_u64(r.seed ^ 0x5A2);
         let ac = ResidualActorCritic::new(
             base,
@@ -599,4 +615,33 @@ impl Ctx<'_> {
 /// The training budget of a Stage-2 profile in environment steps.
 pub fn env_steps(profile: &Stage2Profile) -> u64 {
     profile.run.iterations * (profile.run.num_envs * profile.ppo.steps_per_env) as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn smoke() -> String {
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/stage2-smoke.toml")).unwrap()
+    }
+
+    /// `run.curriculum` defaults to the reference's start, reads `"top"`, is written back only
+    /// when it is not the default (so older run directories resume), and a bad value is refused
+    /// naming the file and the field.
+    #[test]
+    fn the_curriculum_start_is_a_checked_profile_field() {
+        let base = smoke();
+        let p = Stage2Profile::from_toml_str(&base, "s2.toml").unwrap();
+        assert_eq!(p.run.curriculum, CurriculumStart::Start);
+        assert!(!p.to_toml().contains("curriculum ="));
+        let top = base.replacen("[run]\n", "[run]\ncurriculum = \"top\"\n", 1);
+        let p = Stage2Profile::from_toml_str(&top, "s2.toml").unwrap();
+        assert_eq!(p.run.curriculum, CurriculumStart::Top);
+        assert_eq!(Stage2Profile::from_toml_str(&p.to_toml(), "again").unwrap().run, p.run);
+        for bad in ["\"middle\"", "1"] {
+            let text = base.replacen("[run]\n", &format!("[run]\ncurriculum = {bad}\n"), 1);
+            let e = Stage2Profile::from_toml_str(&text, "s2.toml").unwrap_err().to_string();
+            assert!(e.contains("s2.toml") && e.contains("curriculum"), "{e}");
+        }
+    }
 }

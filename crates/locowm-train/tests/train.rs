@@ -618,7 +618,20 @@ fn stage2_smoke_learns_and_resumes() {
         let d = tmp(variant.name());
         let mut p = stage2_profile(variant, 20);
         p.select.keep_every = Some(10);
+        // React starts its curricula at their top (`run.curriculum = "top"`), Recon at the start
+        let top = variant == Variant::React;
+        if top {
+            p.run.curriculum = locowm_eval::protocol::CurriculumStart::Top;
+        }
         train_stage2(&p, &s2opts(&d, false, None), &mut Quiet).unwrap();
+        let first = LogTable::read(&d.join("log.csv"))
+            .unwrap()
+            .column("cmd_level_x")
+            .unwrap()[0];
+        assert!(
+            (first - if top { 1.0 } else { 0.1 }).abs() < 1e-6,
+            "{variant:?}: {first}"
+        );
         // `select.keep_every` keeps a verified, loadable policy at each multiple
         for it in [10, 20] {
             let snap = d.join(locowm_train::ppo_run::snapshot_name(it));
