@@ -174,7 +174,9 @@ pub struct SelectConfig {
     pub task_curriculum: CurriculumStart,
 }
 
-fn is_start(c: &CurriculumStart) -> bool {
+/// Serde's `skip_serializing_if` for a [`CurriculumStart`] field: the default is not written, so
+/// older run directories resume (`select.task_curriculum` and Stage 2's `run.curriculum`).
+pub(crate) fn is_start(c: &CurriculumStart) -> bool {
     *c == CurriculumStart::Start
 }
 

@@ -52,12 +52,8 @@ pub struct Stage2Run {
     /// terrain row) or `"top"` (the full command ranges, a random terrain row per robot, where
     /// the reference's 80,000-iteration runs settle: [`Go2wVecEnv::set_curriculum_top`]). They
     /// move on from there as in training either way (docs/decisions.md, "Stage 2").
-    #[serde(default, skip_serializing_if = "is_start")]
+    #[serde(default, skip_serializing_if = "crate::profile::is_start")]
     pub curriculum: CurriculumStart,
-}
-
-fn is_start(c: &CurriculumStart) -> bool {
-    *c == CurriculumStart::Start
 }
 
 fn adapter_hidden() -> Vec<usize> {
