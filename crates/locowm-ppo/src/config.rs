@@ -23,7 +23,7 @@ pub struct PpoConfig {
     pub lambda: f32,
     /// Starting learning rate.
     pub learning_rate: f32,
-    /// `"adaptive"` (KL-driven, rsl_rl) or `"fixed"`.
+    /// `"adaptive"` (KL-driven, rsl_rl), `"fixed"` or `"linear"` (annealed to zero over the run).
     pub schedule: Schedule,
     /// Target KL for the adaptive schedule.
     pub desired_kl: f32,
@@ -60,6 +60,10 @@ pub enum Schedule {
     Adaptive,
     /// Constant.
     Fixed,
+    /// `learning_rate × (1 − i / N)` at iteration `i` of an `N`-iteration run, so the last
+    /// update is taken at `learning_rate / N` (CleanRL's `anneal_lr`). The runner's loop sets it
+    /// before each update with [`crate::Ppo::anneal`]; without that call it stays constant.
+    Linear,
 }
 
 impl Default for PpoConfig {

@@ -23,7 +23,7 @@ mod traits;
 pub use config::{PpoConfig, Schedule};
 pub use gae::{bootstrap_truncations, compute_gae, normalize as normalize_advantages};
 pub use mlp_ac::MlpActorCritic;
-pub use ppo::{Ppo, UpdateStats, adapt_learning_rate, surrogate_term, value_term};
+pub use ppo::{Ppo, UpdateStats, adapt_learning_rate, linear_learning_rate, surrogate_term, value_term};
 pub use runner::{Checkpoint, EnvSnapshot, IterationLog, OnPolicyRunner, mix_seed};
 pub use storage::RolloutStorage;
 pub use traits::{ActorCritic, EnvSpec, Policy, StepInfo, TermSum, Transition, VecEnv};

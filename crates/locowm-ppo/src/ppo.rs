@@ -82,6 +82,15 @@ impl Ppo {
         }
     }
 
+    /// Sets the learning rate of the linear schedule for the update after `done` of `total`
+    /// iterations: `learning_rate × (1 − done / total)`. A no-op under the other schedules, so a
+    /// loop may call it whatever the schedule; `done ≥ total` leaves the rate unchanged.
+    pub fn anneal(&mut self, done: u64, total: u64) {
+        if self.cfg.schedule == Schedule::Linear && done < total {
+            self.learning_rate = linear_learning_rate(self.cfg.learning_rate, done, total);
+        }
+    }
+
     /// One PPO update on a filled rollout whose advantages and returns are computed.
     pub fn update(&mut self, ac: &mut impl ActorCritic, st: &mut RolloutStorage, rng: &mut Rng) -> UpdateStats {
         let cfg = self.cfg.clone();
@@ -254,6 +263,12 @@ impl Ppo {
         }
         Ok(())
     }
+}
+
+/// The linear schedule's rate for the update after `done` of `total` iterations
+/// (`done < total`): `lr × (total − done) / total`.
+pub fn linear_learning_rate(lr: f32, done: u64, total: u64) -> f32 {
+    (lr as f64 * (total - done) as f64 / total as f64) as f32
 }
 
 /// rsl_rl's adaptive rule: divide by `lr_factor` if KL > 2·target, multiply if

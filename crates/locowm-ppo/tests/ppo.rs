@@ -1,7 +1,10 @@
 //! PPO math against hand-computed values, bit-exact resume, and a short Pendulum run.
 
 use locowm_ppo::pendulum::{PendulumRun, evaluate, runner};
-use locowm_ppo::{PpoConfig, adapt_learning_rate, bootstrap_truncations, compute_gae, surrogate_term, value_term};
+use locowm_ppo::{
+    PpoConfig, Schedule, adapt_learning_rate, bootstrap_truncations, compute_gae, linear_learning_rate, surrogate_term,
+    value_term,
+};
 
 fn close(a: f32, b: f32) -> bool {
     (a - b).abs() < 1e-5
@@ -108,6 +111,35 @@ fn learning_rate_rules() {
     );
     assert_eq!(adapt_learning_rate(1e-5, 1.0, &cfg), 1e-5, "floor");
     assert_eq!(adapt_learning_rate(1e-2, 1e-4, &cfg), 1e-2, "cap");
+}
+
+/// The linear schedule by hand: 1e-3 over a 4-iteration run is 1e-3, 7.5e-4, 5e-4, 2.5e-4.
+#[test]
+fn linear_schedule_by_hand() {
+    let want = [1e-3f32, 7.5e-4, 5e-4, 2.5e-4];
+    for (i, w) in want.iter().enumerate() {
+        assert!(close(linear_learning_rate(1e-3, i as u64, 4), *w), "iteration {i}");
+    }
+    let cfg = PpoConfig::from_toml_str("schedule = \"linear\"\nlearning_rate = 1e-3", "cfg.toml").unwrap();
+    assert_eq!(cfg.schedule, Schedule::Linear);
+    let mut run = PendulumRun::default();
+    run.ppo = cfg;
+    let mut r = runner(&run, 0);
+    r.ppo.anneal(3, 4);
+    assert!(close(r.ppo.learning_rate, 2.5e-4), "{}", r.ppo.learning_rate);
+    r.ppo.anneal(4, 4);
+    assert!(
+        close(r.ppo.learning_rate, 2.5e-4),
+        "past the end the rate is left alone"
+    );
+    // the update itself does not move a linear rate (only the adaptive rule does)
+    r.iterate();
+    assert!(close(r.ppo.learning_rate, 2.5e-4), "{}", r.ppo.learning_rate);
+    // under the adaptive schedule anneal is a no-op
+    let mut a = runner(&PendulumRun::default(), 0);
+    let before = a.ppo.learning_rate;
+    a.ppo.anneal(3, 4);
+    assert_eq!(a.ppo.learning_rate, before);
 }
 
 #[test]

@@ -247,6 +247,8 @@ pub fn run_ppo<A: ActorCritic + Checkpoint>(
             progress.end();
             return Ok(outcome(dir, runner, Some(runner.iteration), best.is_some()));
         }
+        // a function of the iteration alone, so a resumed run takes the same rates
+        runner.ppo.anneal(runner.iteration, settings.iterations);
         let log = runner.iterate_with(|t, info| hooks.on_step(t, info));
         let step = hooks.after_update(runner)?;
         check_finite(runner, &log, &step.finite)?;
