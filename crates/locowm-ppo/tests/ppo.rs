@@ -122,8 +122,10 @@ fn linear_schedule_by_hand() {
     }
     let cfg = PpoConfig::from_toml_str("schedule = \"linear\"\nlearning_rate = 1e-3", "cfg.toml").unwrap();
     assert_eq!(cfg.schedule, Schedule::Linear);
-    let mut run = PendulumRun::default();
-    run.ppo = cfg;
+    let run = PendulumRun {
+        ppo: cfg,
+        ..Default::default()
+    };
     let mut r = runner(&run, 0);
     r.ppo.anneal(3, 4);
     assert!(close(r.ppo.learning_rate, 2.5e-4), "{}", r.ppo.learning_rate);
