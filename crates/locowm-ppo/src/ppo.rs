@@ -265,10 +265,13 @@ impl Ppo {
     }
 }
 
-/// The linear schedule's rate for the update after `done` of `total` iterations
-/// (`done < total`): `lr × (total − done) / total`.
+/// The linear schedule's rate for the update after `done` of `total` iterations:
+/// `lr × (total − done) / total`, zero from `done ≥ total` on, and `lr` for a run of no iterations.
 pub fn linear_learning_rate(lr: f32, done: u64, total: u64) -> f32 {
-    (lr as f64 * (total - done) as f64 / total as f64) as f32
+    if total == 0 {
+        return lr;
+    }
+    (lr as f64 * total.saturating_sub(done) as f64 / total as f64) as f32
 }
 
 /// rsl_rl's adaptive rule: divide by `lr_factor` if KL > 2·target, multiply if

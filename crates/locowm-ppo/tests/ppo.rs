@@ -120,6 +120,8 @@ fn linear_schedule_by_hand() {
     for (i, w) in want.iter().enumerate() {
         assert!(close(linear_learning_rate(1e-3, i as u64, 4), *w), "iteration {i}");
     }
+    assert_eq!(linear_learning_rate(1e-3, 5, 4), 0.0, "past the end");
+    assert_eq!(linear_learning_rate(1e-3, 0, 0), 1e-3, "a run of no iterations");
     let cfg = PpoConfig::from_toml_str("schedule = \"linear\"\nlearning_rate = 1e-3", "cfg.toml").unwrap();
     assert_eq!(cfg.schedule, Schedule::Linear);
     let run = PendulumRun {
@@ -137,7 +139,7 @@ fn linear_schedule_by_hand() {
     // the update itself does not move a linear rate (only the adaptive rule does)
     r.iterate();
     assert!(close(r.ppo.learning_rate, 2.5e-4), "{}", r.ppo.learning_rate);
-    // under the adaptive schedule anneal is a no-op
+    // under the other schedules anneal is a no-op (Pendulum's recipe is fixed)
     let mut a = runner(&PendulumRun::default(), 0);
     let before = a.ppo.learning_rate;
     a.ppo.anneal(3, 4);
