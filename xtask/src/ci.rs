@@ -1,4 +1,4 @@
-//! `cargo xtask ci`: exactly what CI runs.
+//! `cargo ci` (or `cargo xtask ci`): exactly what CI runs.
 
 use anyhow::{Result, bail};
 
