@@ -663,6 +663,7 @@ impl World {
         }
         mb.forward_kinematics(&self.bodies, true);
         mb.update_rigid_bodies(&mut self.bodies, true);
+        self.move_link_colliders();
     }
 
     /// Sets the motor targets: leg positions (rad) for the first 12 entries, wheel
@@ -709,9 +710,28 @@ impl World {
         }
         mb.forward_kinematics(&self.bodies, true);
         mb.update_rigid_bodies(&mut self.bodies, true);
+        self.move_link_colliders();
         let rb = &mut self.bodies[self.root];
         rb.reset_forces(false);
         rb.reset_torques(false);
+    }
+
+    /// Puts every link's colliders on its body. rapier moves a body's colliders before the next
+    /// step only when that body's own position setter ran; `Multibody::update_rigid_bodies`
+    /// moves the links' bodies without it, so after a reset the colliders stayed where the
+    /// last episode ended and the first step collided those ghosts with the ground
+    /// (`tests/physics.rs`, `a_reset_leaves_nothing_of_the_last_episode`).
+    fn move_link_colliders(&mut self) {
+        for (h, _) in &self.nominal {
+            let rb = &self.bodies[*h];
+            let pose = *rb.position();
+            for &c in rb.colliders() {
+                let col = &mut self.colliders[c];
+                if let Some(rel) = col.position_wrt_parent().copied() {
+                    col.set_position(pose * rel);
+                }
+            }
+        }
     }
 
     /// Adds the payload to the world (once) and places it on the platform.

@@ -62,6 +62,7 @@ at_both_steps!(
     wheel_and_ground_materials_multiply,
     the_robot_stands_on_a_bridge_block,
     rolls_over_standing_astride_a_bridge_edge,
+    a_reset_leaves_nothing_of_the_last_episode,
 );
 
 /// The collider is the sampled map: ray casts onto it hit where `height_at` says.
@@ -335,6 +336,44 @@ fn rolls_over_standing_astride_a_bridge_edge(dt: f32) {
     // the high (+y) side lifts, so the roll about +x is positive; MuJoCo 90°, ours 91.1° at
     // 5 ms and 97.9° at 10 ms (docs/results.md, physics checks)
     assert!(roll.to_degrees() > 60.0, "roll {}° at 1.0 s", roll.to_degrees());
+}
+
+/// A reset leaves nothing of the last episode behind: the robot, left lying on its side where
+/// a fall ended and then reset into the air elsewhere, steps exactly as a robot built at that
+/// pose. (rapier moves a multibody link's colliders only when the link's own position setter
+/// ran; until session 23 the reset moved the links' bodies and left their colliders where the
+/// fall ended, so the first step collided those ghosts with the ground: a training robot was
+/// thrown at 40 rad/s just after its spawn.)
+fn a_reset_leaves_nothing_of_the_last_episode(dt: f32) {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let ground = Ground::from_heightmap(&TerrainGrid::flat().build());
+    let q0 = Actuation::default().q0;
+    let spawn = Pose::from_translation(Vector::new(0.0, 0.0, 0.5));
+    // the reference: built at the spawn pose, reset there (nothing to leave behind)
+    let mut fresh = World::new(&model, &ground, &physics_at(dt), Actuation::default(), 0.5);
+    fresh.reset_state(spawn, Vector::ZERO, Vector::ZERO, &q0, &[0.0; 16]);
+    // the other: a fall first, ending on its side 0.6 m away, half its links on the ground
+    let mut reused = World::new(&model, &ground, &physics_at(dt), Actuation::default(), 0.5);
+    let fallen = Pose::from_parts(Vector::new(0.6, 0.0, 0.25), Rotation::from_rotation_x(1.6));
+    reused.reset_state(fallen, Vector::ZERO, Vector::ZERO, &q0, &[0.0; 16]);
+    settle(&mut reused, 0.5);
+    reused.reset_state(spawn, Vector::ZERO, Vector::ZERO, &q0, &[0.0; 16]);
+    for step in 0..steps_in(&fresh, 0.1) {
+        fresh.step();
+        reused.step();
+        let (v, w) = (fresh.base_velocity(), reused.base_velocity());
+        let (qd_f, qd_r) = (fresh.joint_state().1, reused.joint_state().1);
+        let dv = (v.0 - w.0).length().max((v.1 - w.1).length());
+        let dq = qd_f
+            .iter()
+            .zip(&qd_r)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            dv < 1e-4 && dq < 1e-3,
+            "step {step}: base velocity differs by {dv}, a joint velocity by {dq} (reused {w:?})"
+        );
+    }
 }
 
 /// locowm-spec's joint limits (what deployment clamps to) are the URDF's.
