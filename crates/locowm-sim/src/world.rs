@@ -708,9 +708,9 @@ impl World {
             v[k] = linvel[k];
             v[3 + k] = angvel[k];
         }
+        // the poses are set_joint_state's (it moved the colliders); only the velocities changed
         mb.forward_kinematics(&self.bodies, true);
         mb.update_rigid_bodies(&mut self.bodies, true);
-        self.move_link_colliders();
         let rb = &mut self.bodies[self.root];
         rb.reset_forces(false);
         rb.reset_torques(false);
