@@ -54,7 +54,7 @@ commands:
                       committed base policy's flat drive) and fails when one drifts from
                       docs/figures.json
   train-stage1 [--config configs/stage1-<profile>.toml] [--out runs/<name>] [--resume]
-             [--iterations N]
+             [--iterations N] [--seed S]
                       Stage 1: PPO base policy on the Go2-W simulator, with the world model
                       (H = 5) and the Recon model trained on the same rollouts; run directory
                       with config, git revision, CSV and MCAP logs, the learning curve (PNG,
@@ -65,6 +65,7 @@ commands:
                       policy (and world model, zeros, or Recon model), PPO on the transport task;
                       the same run directory, logs and checkpoints as Stage 1
   train-e2e [--config configs/e2e-<profile>.toml] [--out runs/<name>] [--resume] [--iterations N]
+            [--seed S]
                       End-to-End: one policy trained from scratch on the transport task (the
                       Stage-1 and Stage-2 budgets combined in the quick profile)
   task-return --controller <dir> [--controller <label>=<dir> ...] [--config FILE] [--robots N]

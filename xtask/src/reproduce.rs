@@ -64,13 +64,13 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             &e2e_config.display().to_string(),
         )?;
         let run_dir = PathBuf::from(TRAIN_RUN);
-        let base = crate::train::train(&config, &run_dir, resume(&run_dir), None)?;
+        let base = crate::train::train(&config, &run_dir, resume(&run_dir), Default::default())?;
         dirs.push((Some("Base Policy".into()), base.clone()));
         trained.push("Base Policy");
         let e2e = PathBuf::from("runs/reproduce-e2e");
         dirs.push((
             Some("End-to-End".into()),
-            crate::train::train_e2e_run(&e2e_config, &e2e, resume(&e2e), None)?,
+            crate::train::train_e2e_run(&e2e_config, &e2e, resume(&e2e), Default::default())?,
         ));
         trained.push("End-to-End");
         let wmqp = crate::wmqp::make(
@@ -82,7 +82,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         trained.push("WM-QP");
         for v in [Variant::React, Variant::Recon, Variant::Locowm] {
             let d = PathBuf::from(format!("runs/reproduce-{}", v.name()));
-            let best = crate::train::train_variant(v, &base, &s2_config, &d, resume(&d), None)?;
+            let best = crate::train::train_variant(v, &base, &s2_config, &d, resume(&d))?;
             dirs.push((Some(v.label().into()), best));
             trained.push(v.label());
         }

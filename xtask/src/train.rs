@@ -1,4 +1,4 @@
-//! `cargo xtask train-stage1 [--config FILE] [--out DIR] [--resume] [--iterations N]`:
+//! `cargo xtask train-stage1 [--config FILE] [--out DIR] [--resume] [--iterations N] [--seed N]`:
 //! Stage 1 through `locowm_train::train_stage1`.
 
 use std::path::PathBuf;
@@ -12,33 +12,58 @@ use crate::progress::Bars;
 /// The profile the main job trains with.
 pub(crate) const QUICK_PROFILE: &str = "configs/stage1-quick.toml";
 
+/// `--iterations N` and `--seed N`: the profile's `[run] iterations` and `seed`, replaced for one
+/// run and written into its `config.toml` like any profile value; a resume may change the
+/// iterations and refuses another seed, naming the field.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Overrides {
+    pub iterations: Option<u64>,
+    pub seed: Option<u64>,
+}
+
+impl Overrides {
+    fn parse(flags: &mut Flags) -> Result<Self> {
+        Ok(Self {
+            iterations: flags.parsed("--iterations")?,
+            seed: flags.parsed("--seed")?,
+        })
+    }
+
+    fn apply(self, iterations: &mut u64, seed: &mut u64) {
+        if let Some(n) = self.iterations {
+            *iterations = n;
+        }
+        if let Some(s) = self.seed {
+            *seed = s;
+        }
+    }
+}
+
 pub(crate) fn run(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
     let config = PathBuf::from(flags.value("--config")?.unwrap_or_else(|| QUICK_PROFILE.into()));
     let out = flags.value("--out")?.map(PathBuf::from);
     let resume = flags.switch("--resume");
-    let iterations: Option<u64> = flags.parsed("--iterations")?;
+    let overrides = Overrides::parse(&mut flags)?;
     flags.finish()?;
     let config = crate::paths::resolve(&config)?;
     let out = out.unwrap_or_else(|| {
         let stem = config.file_stem().map(|s| s.to_string_lossy().to_string());
         PathBuf::from("runs").join(stem.unwrap_or_default())
     });
-    train(&config, &out, resume, iterations)?;
+    train(&config, &out, resume, overrides)?;
     Ok(())
 }
 
-/// The profile at `config` (with `--iterations` applied) and the options of a run in `out`.
+/// The profile at `config` (with the overrides applied) and the options of a run in `out`.
 fn stage1_inputs(
     config: &std::path::Path,
     out: &std::path::Path,
     resume: bool,
-    iterations: Option<u64>,
+    overrides: Overrides,
 ) -> Result<(Profile, Stage1Options)> {
     let mut profile = Profile::from_toml_file(config)?;
-    if let Some(n) = iterations {
-        profile.run.iterations = n;
-    }
+    overrides.apply(&mut profile.run.iterations, &mut profile.run.seed);
     let opts = Stage1Options {
         out: out.to_path_buf(),
         resume,
@@ -54,9 +79,9 @@ pub(crate) fn train(
     config: &std::path::Path,
     out: &std::path::Path,
     resume: bool,
-    iterations: Option<u64>,
+    overrides: Overrides,
 ) -> Result<PathBuf> {
-    let (profile, opts) = stage1_inputs(config, out, resume, iterations)?;
+    let (profile, opts) = stage1_inputs(config, out, resume, overrides)?;
     let done = train_stage1(&profile, &opts, &mut Bars::default())?;
     eprintln!(
         "done: {} iterations, {} env steps; checkpoint {}",
@@ -112,8 +137,7 @@ pub(crate) fn stage2(args: &[String]) -> Result<()> {
     let config = PathBuf::from(flags.value("--config")?.unwrap_or_else(|| STAGE2_QUICK.into()));
     let out = flags.value("--out")?.map(PathBuf::from);
     let resume = flags.switch("--resume");
-    let iterations: Option<u64> = flags.parsed("--iterations")?;
-    let seed: Option<u64> = flags.parsed("--seed")?;
+    let overrides = Overrides::parse(&mut flags)?;
     flags.finish()?;
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("stage2-{}", variant.name())));
     train_variant_with(
@@ -122,8 +146,7 @@ pub(crate) fn stage2(args: &[String]) -> Result<()> {
         &crate::paths::resolve(&config)?,
         &out,
         resume,
-        iterations,
-        seed,
+        overrides,
     )?;
     Ok(())
 }
@@ -136,30 +159,22 @@ pub(crate) fn train_variant(
     config: &std::path::Path,
     out: &std::path::Path,
     resume: bool,
-    iterations: Option<u64>,
 ) -> Result<PathBuf> {
-    train_variant_with(variant, stage1, config, out, resume, iterations, None)
+    train_variant_with(variant, stage1, config, out, resume, Overrides::default())
 }
 
-/// [`train_variant`] with the profile's `[run] seed` replaced when `seed` is given (recorded in
-/// run.json like any profile value, so a resume with another seed is refused).
+/// [`train_variant`] with the profile's `[run]` values replaced by `overrides`.
 pub(crate) fn train_variant_with(
     variant: locowm_adapter::checkpoint::Variant,
     stage1: &std::path::Path,
     config: &std::path::Path,
     out: &std::path::Path,
     resume: bool,
-    iterations: Option<u64>,
-    seed: Option<u64>,
+    overrides: Overrides,
 ) -> Result<PathBuf> {
     use locowm_train::stage2::{Stage2Options, Stage2Profile, Stage2Section, train_stage2};
     let mut profile = Stage2Profile::from_toml_file(config)?;
-    if let Some(n) = iterations {
-        profile.run.iterations = n;
-    }
-    if let Some(s) = seed {
-        profile.run.seed = s;
-    }
+    overrides.apply(&mut profile.run.iterations, &mut profile.run.seed);
     profile.stage2 = Some(Stage2Section {
         variant,
         stage1: stage1.to_path_buf(),
@@ -180,7 +195,7 @@ pub(crate) fn train_variant_with(
     Ok(done.best.unwrap_or_else(|| out.join("checkpoint")))
 }
 
-/// `cargo xtask train-e2e [--config FILE] [--out DIR] [--resume] [--iterations N]`: the
+/// `cargo xtask train-e2e [--config FILE] [--out DIR] [--resume] [--iterations N] [--seed N]`: the
 /// End-to-End baseline through `locowm_train::e2e::train_e2e`.
 pub(crate) fn e2e(args: &[String]) -> Result<()> {
     let mut flags = Flags::new(args);
@@ -191,9 +206,9 @@ pub(crate) fn e2e(args: &[String]) -> Result<()> {
     );
     let out = PathBuf::from(flags.value("--out")?.unwrap_or_else(|| "runs/e2e".into()));
     let resume = flags.switch("--resume");
-    let iterations: Option<u64> = flags.parsed("--iterations")?;
+    let overrides = Overrides::parse(&mut flags)?;
     flags.finish()?;
-    train_e2e_run(&crate::paths::resolve(&config)?, &out, resume, iterations)?;
+    train_e2e_run(&crate::paths::resolve(&config)?, &out, resume, overrides)?;
     Ok(())
 }
 
@@ -202,9 +217,9 @@ pub(crate) fn train_e2e_run(
     config: &std::path::Path,
     out: &std::path::Path,
     resume: bool,
-    iterations: Option<u64>,
+    overrides: Overrides,
 ) -> Result<PathBuf> {
-    let (profile, opts) = stage1_inputs(config, out, resume, iterations)?;
+    let (profile, opts) = stage1_inputs(config, out, resume, overrides)?;
     let done = locowm_train::e2e::train_e2e(&profile, &opts, &mut Bars::default())?;
     eprintln!(
         "done: {} iterations, {} env steps in {}",
@@ -224,6 +239,7 @@ mod tests {
         let e = |a: &[&str]| crate::error_of(run, a);
         assert!(e(&["--config"]).contains("--config needs a value"));
         assert!(e(&["--iterations", "x"]).contains("--iterations"));
+        assert!(e(&["--seed", "-1"]).contains("--seed"));
         assert!(e(&["--config", "/no/such.toml"]).contains("/no/such.toml"));
         assert!(e(&["--frobnicate"]).contains("--frobnicate"));
         assert!(crate::error_of(curve, &[]).contains("--run"));
@@ -233,5 +249,26 @@ mod tests {
         assert!(s2(&["--variant", "wm"]).contains("expected locowm, react or recon"));
         assert!(s2(&["--variant", "react", "--config", "/no/such.toml"]).contains("/no/such.toml"));
         assert!(crate::error_of(curve, &["--run", "/no/such/run"]).contains("/no/such/run/log.csv"));
+    }
+
+    #[test]
+    fn overrides_replace_the_profiles_run_values_and_nothing_else() {
+        let config = crate::paths::resolve(std::path::Path::new("configs/stage1-smoke.toml")).unwrap();
+        let file = Profile::from_toml_file(&config).unwrap();
+        let out = std::path::Path::new("runs/unused");
+        let (same, _) = stage1_inputs(&config, out, false, Overrides::default()).unwrap();
+        assert_eq!(
+            (same.run.iterations, same.run.seed),
+            (file.run.iterations, file.run.seed)
+        );
+        let (seed, iterations) = (file.run.seed + 1, file.run.iterations + 2);
+        let set = Overrides {
+            iterations: Some(iterations),
+            seed: Some(seed),
+        };
+        let (got, _) = stage1_inputs(&config, out, false, set).unwrap();
+        assert_eq!((got.run.iterations, got.run.seed), (iterations, seed));
+        // a resume compares everything but the iteration count: another seed is named
+        assert_eq!(file.differs_from(&got).as_deref(), Some("run.seed"));
     }
 }
