@@ -82,7 +82,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         trained.push("WM-QP");
         for v in [Variant::React, Variant::Recon, Variant::Locowm] {
             let d = PathBuf::from(format!("runs/reproduce-{}", v.name()));
-            let best = crate::train::train_variant(v, &base, &s2_config, &d, resume(&d))?;
+            let best = crate::train::train_variant(v, &base, &s2_config, &d, resume(&d), Default::default())?;
             dirs.push((Some(v.label().into()), best));
             trained.push(v.label());
         }

@@ -140,7 +140,7 @@ pub(crate) fn stage2(args: &[String]) -> Result<()> {
     let overrides = Overrides::parse(&mut flags)?;
     flags.finish()?;
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("stage2-{}", variant.name())));
-    train_variant_with(
+    train_variant(
         variant,
         &crate::paths::resolve(&stage1)?,
         &crate::paths::resolve(&config)?,
@@ -151,20 +151,9 @@ pub(crate) fn stage2(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Trains (or resumes) one Stage-2 variant in `out`; returns its selected policy's directory
-/// (`best/`, else the last checkpoint).
+/// Trains (or resumes) one Stage-2 variant in `out`, the profile's `[run]` values replaced by
+/// `overrides`; returns its selected policy's directory (`best/`, else the last checkpoint).
 pub(crate) fn train_variant(
-    variant: locowm_adapter::checkpoint::Variant,
-    stage1: &std::path::Path,
-    config: &std::path::Path,
-    out: &std::path::Path,
-    resume: bool,
-) -> Result<PathBuf> {
-    train_variant_with(variant, stage1, config, out, resume, Overrides::default())
-}
-
-/// [`train_variant`] with the profile's `[run]` values replaced by `overrides`.
-pub(crate) fn train_variant_with(
     variant: locowm_adapter::checkpoint::Variant,
     stage1: &std::path::Path,
     config: &std::path::Path,
