@@ -1,12 +1,12 @@
 //! `cargo xtask deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap]
 //! [--precision f32|f16|int8]`: the deploy
 //! runtime (`locowm_deploy::Runtime`) against the simulator at 50 Hz, raw sensor frames only
-//! (`locowm_eval::deploy_sim`).
+//! (`locowm_deploy::RobotIo`, implemented by `locowm_eval::deploy_sim::SimRobot`).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use locowm_eval::deploy_sim::{DeployScenario, SimRobot, run_deploy_sim};
+use locowm_eval::deploy_sim::{DeployScenario, SimRobot};
 use locowm_sim::{RobotModel, default_urdf};
 
 use crate::Flags;
@@ -43,7 +43,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         .as_deref()
         .map(|p| locowm_deploy::Recorder::create(p, 0.02))
         .transpose()?;
-    let report = run_deploy_sim(&mut rt, &mut robot, ticks, recorder.as_mut());
+    let report = locowm_deploy::io::run(&mut rt, &mut robot, ticks, recorder.as_mut());
     if let Some(r) = recorder {
         let dropped = r.dropped();
         let n = r.finish()?;

@@ -710,8 +710,9 @@ pub fn bench_deploy(
 ) -> Result<()> {
     use locowm_adapter::ResidualController;
     use locowm_adapter::checkpoint::{CheckpointDir, Verify};
+    use locowm_deploy::io::{max_action_difference, record_frames, tick_latency};
     use locowm_deploy::{Runtime, RuntimeConfig};
-    use locowm_eval::deploy_sim::{DeployScenario, SimRobot, max_action_difference, record_frames, tick_latency};
+    use locowm_eval::deploy_sim::{DeployScenario, SimRobot};
     use locowm_nn::InferencePrecision;
     use locowm_sim::{RobotModel, default_urdf};
     let model = RobotModel::load(&default_urdf())?;
@@ -752,7 +753,7 @@ pub fn bench_deploy(
     ];
     let mut rows = Vec::new();
     for (name, rt) in &mut runtimes {
-        let l = tick_latency(rt, &frames);
+        let l = tick_latency(rt, &frames).context("no frames recorded to time")?;
         if !as_json {
             eprintln!(
                 "{name:>38}: one tick p50 {:>8.1} µs, p99 {:>8.1} µs, max {:>8.1} µs",

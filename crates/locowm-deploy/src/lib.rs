@@ -8,14 +8,18 @@
 //! evaluation. [`Runtime`] runs any committed controller tick by tick with the simulator's
 //! action path (locowm-spec's `ActionPath`), clamps to the joint and wheel-speed limits, and a
 //! watchdog ([`Fault`]), and [`Recorder`], the flight recorder (MCAP from a background thread).
+//! [`RobotIo`] is what a robot (or the simulator standing in for one) exchanges with the
+//! runtime, and [`io::run`] the loop between them.
 #![warn(missing_docs)]
 
 use std::path::Path;
 
 use locowm_nn::{Mlp, MlpWorkspace, NnError};
 
+pub mod io;
 pub mod recorder;
 pub mod runtime;
+pub use io::{RobotIo, RunReport};
 pub use recorder::{Recorder, TickParts, TickRecord};
 pub use runtime::{Fault, Runtime, RuntimeConfig, TickOutput};
 

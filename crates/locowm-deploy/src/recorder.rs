@@ -2,7 +2,8 @@
 //! an MCAP file (JSON messages with a JSON schema; Foxglove and Python's `mcap` open it),
 //! written by a background thread so the control tick never waits on the disk. A full queue
 //! drops the record and counts it; the file is written as `<path>.tmp` and renamed into place
-//! when the recorder finishes.
+//! when the recorder finishes or is dropped (a process killed mid-run leaves the `.tmp`, whose
+//! messages up to the last buffered write an MCAP stream reader still reads).
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
@@ -25,6 +26,9 @@ pub struct TickRecord {
     pub frame: Option<SensorFrame>,
     /// Whether a new frame arrived this tick.
     pub fresh: bool,
+    /// Whether the runtime built an observation this tick (not when the watchdog held it on
+    /// the input: the file then has `null`).
+    pub observed: bool,
     /// The observation the controller saw.
     pub observation: [f32; POLICY_OBS],
     /// The output.
@@ -65,7 +69,7 @@ impl TickParts {
     }
 }
 
-const SCHEMA: &str = r#"{"title":"locowm.DeployTick","type":"object","properties":{"tick":{"type":"integer"},"t_s":{"type":"number"},"fresh":{"type":"boolean"},"command":{"type":["array","null"]},"ang_vel":{"type":["array","null"]},"gravity":{"type":["array","null"]},"q":{"type":["array","null"]},"qd":{"type":["array","null"]},"observation":{"type":"array"},"action":{"type":"array"},"leg_targets":{"type":"array"},"wheel_velocity":{"type":"array"},"fault":{"type":["string","null"]},"base_action":{"type":["array","null"]},"forecast":{"type":["array","null"]},"correction":{"type":["array","null"]}},"required":["tick","t_s","fresh","observation","action","leg_targets","wheel_velocity","fault","base_action","forecast","correction"]}"#;
+const SCHEMA: &str = r#"{"title":"locowm.DeployTick","type":"object","properties":{"tick":{"type":"integer"},"t_s":{"type":"number"},"fresh":{"type":"boolean"},"observed":{"type":"boolean"},"command":{"type":["array","null"]},"ang_vel":{"type":["array","null"]},"gravity":{"type":["array","null"]},"q":{"type":["array","null"]},"qd":{"type":["array","null"]},"observation":{"type":["array","null"]},"action":{"type":"array"},"leg_targets":{"type":"array"},"wheel_velocity":{"type":"array"},"fault":{"type":["string","null"]},"base_action":{"type":["array","null"]},"forecast":{"type":["array","null"]},"correction":{"type":["array","null"]}},"required":["tick","t_s","fresh","observed","observation","action","leg_targets","wheel_velocity","fault","base_action","forecast","correction"]}"#;
 
 /// Why the recorder failed.
 #[derive(Debug, thiserror::Error)]
@@ -122,12 +126,13 @@ fn write_all(path: &Path, rx: Receiver<TickRecord>, control_dt: f32) -> Result<u
             "tick": r.tick,
             "t_s": r.tick as f64 * f64::from(control_dt),
             "fresh": r.fresh,
+            "observed": r.observed,
             "command": fr.map(|s| arr(&s.command)),
             "ang_vel": fr.map(|s| arr(&s.ang_vel)),
             "gravity": fr.map(|s| arr(&s.gravity.unwrap_or_else(|| crate::projected_gravity(s.orientation_xyzw)))),
             "q": fr.map(|s| arr(&s.q)),
             "qd": fr.map(|s| arr(&s.qd)),
-            "observation": arr(&r.observation),
+            "observation": r.observed.then(|| arr(&r.observation)),
             "action": arr(&r.out.action),
             "leg_targets": arr(&r.out.leg_targets),
             "wheel_velocity": arr(&r.out.wheel_velocity),
@@ -192,6 +197,10 @@ impl Recorder {
 
     /// Flushes, closes and renames the file into place; returns the records written.
     pub fn finish(mut self) -> Result<u64, RecorderError> {
+        self.close()
+    }
+
+    fn close(&mut self) -> Result<u64, RecorderError> {
         self.tx.take();
         match self.writer.take() {
             Some(h) => h.join().map_err(|_| RecorderError {
@@ -199,6 +208,16 @@ impl Recorder {
                 reason: "the writer thread panicked".into(),
             })?,
             None => Ok(0),
+        }
+    }
+}
+
+impl Drop for Recorder {
+    /// Finishes the file as [`Recorder::finish`] does; an error (which `finish` would return)
+    /// is printed to stderr, since a drop cannot return it.
+    fn drop(&mut self) {
+        if let Err(e) = self.close() {
+            eprintln!("flight recorder: {e}");
         }
     }
 }
@@ -221,6 +240,7 @@ mod tests {
                 tick,
                 frame: (tick > 0).then(SensorFrame::default),
                 fresh: tick > 0,
+                observed: tick != 5,
                 observation: [0.5; 262],
                 out,
                 parts: (tick % 2 == 0).then(|| {
@@ -247,11 +267,35 @@ mod tests {
         assert_eq!(msgs[3]["fault"], "Stale(1)");
         assert!(msgs[0]["q"].is_null() && msgs[1]["q"].is_array());
         assert_eq!(msgs[7]["observation"].as_array().unwrap().len(), 262);
+        assert!(msgs[5]["observation"].is_null() && msgs[5]["observed"] == false);
         // the parts: present on the ticks that acted, the forecast at its own width
         assert!(msgs[3]["base_action"].is_null() && msgs[3]["correction"].is_null());
         assert_eq!(msgs[4]["base_action"][0], 1.0);
         assert_eq!(msgs[4]["correction"][15], 3.0);
         assert_eq!(msgs[4]["forecast"].as_array().unwrap().len(), 9);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn a_dropped_recorder_finishes_its_file() {
+        let path = std::env::temp_dir().join(format!("locowm-recorder-drop-{}.mcap", std::process::id()));
+        {
+            let mut r = Recorder::create(&path, 0.02).unwrap();
+            for tick in 0..3u64 {
+                r.record(TickRecord {
+                    tick,
+                    frame: None,
+                    fresh: false,
+                    observed: false,
+                    observation: [0.0; 262],
+                    out: TickOutput::safe(Fault::Stale(1)),
+                    parts: None,
+                });
+            }
+        }
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 3);
+        assert!(!path.with_extension("mcap.tmp").exists());
         let _ = std::fs::remove_file(&path);
     }
 

@@ -18,7 +18,9 @@ use crate::{ObsBuilder, SensorFrame};
 pub enum Fault {
     /// A sensor value or the command is NaN or infinite.
     NonFiniteInput,
-    /// No new sensor frame for more than [`RuntimeConfig::stale_ticks`] ticks (the count so far).
+    /// No new valid sensor frame for more than [`RuntimeConfig::stale_ticks`] ticks, or none
+    /// since the watchdog last held (the ticks since the last valid frame; a rejected frame
+    /// counts as a missing one).
     Stale(u32),
     /// The command is outside [`RuntimeConfig::command_range`].
     CommandOutOfRange,
@@ -32,6 +34,7 @@ pub struct RuntimeConfig {
     /// Control period, s (the action filters' coefficients come from it).
     pub control_dt: f32,
     /// A frame may be missing for this many ticks (the last one is reused); one more is a fault.
+    /// Only a valid frame ends a hold: a missing one never does.
     pub stale_ticks: u32,
     /// Accepted commands `[min, max]` per axis.
     pub command_range: [[f32; 2]; 3],
@@ -91,6 +94,8 @@ pub struct Runtime {
     action: [f32; ACTIONS],
     /// Whether the controller ran in the last tick (its trace is that tick's).
     acted: bool,
+    /// Whether the last tick built an observation.
+    observed: bool,
 }
 
 impl std::fmt::Debug for Runtime {
@@ -145,6 +150,7 @@ impl Runtime {
             faulted: false,
             action: [0.0; ACTIONS],
             acted: false,
+            observed: false,
         }
     }
 
@@ -153,15 +159,18 @@ impl Runtime {
         &self.label
     }
 
-    /// Starts a new episode: histories, filters and the last action from scratch.
+    /// Starts a new episode: histories, filters, the last action and any state the controller
+    /// carries (WM-QP's) from scratch.
     pub fn reset(&mut self) {
         self.obs.reset();
         self.path = ActionPath::default();
+        self.controller.reset();
         self.last = None;
         self.missing = 0;
         self.faulted = false;
         self.action = [0.0; ACTIONS];
         self.acted = false;
+        self.observed = false;
     }
 
     /// The last tick's base action, forecast and correction when the controller has parts
@@ -175,9 +184,14 @@ impl Runtime {
         self.obs.observation()
     }
 
+    /// Whether the last tick built an observation (not when the watchdog held it on the input).
+    pub fn observed(&self) -> bool {
+        self.observed
+    }
+
     /// One control tick: `frame` is this tick's sensor message, `None` when none arrived.
     pub fn tick(&mut self, frame: Option<&SensorFrame>) -> TickOutput {
-        let fault = match frame {
+        let rejected = match frame {
             Some(f) if !frame_is_finite(f) => Some(Fault::NonFiniteInput),
             Some(f)
                 if (0..3).any(|k| {
@@ -186,14 +200,22 @@ impl Runtime {
             {
                 Some(Fault::CommandOutOfRange)
             }
-            Some(f) => {
+            _ => None,
+        };
+        let fault = match (frame, rejected) {
+            (Some(f), None) => {
                 self.last = Some(*f);
                 self.missing = 0;
                 None
             }
-            None => {
-                self.missing += 1;
-                if self.missing > self.cfg.stale_ticks || self.last.is_none() {
+            (_, Some(r)) => {
+                // a rejected frame is no frame for the staleness count
+                self.missing = self.missing.saturating_add(1);
+                Some(r)
+            }
+            (None, None) => {
+                self.missing = self.missing.saturating_add(1);
+                if self.missing > self.cfg.stale_ticks || self.last.is_none() || self.faulted {
                     Some(Fault::Stale(self.missing))
                 } else {
                     None
@@ -201,6 +223,7 @@ impl Runtime {
             }
         };
         self.acted = false;
+        self.observed = false;
         if let Some(f) = fault {
             return self.hold(f);
         }
@@ -212,6 +235,7 @@ impl Runtime {
         }
         let frame = self.last.expect("checked above");
         let obs = self.obs.push(&frame);
+        self.observed = true;
         let mut a = [0.0f32; ACTIONS];
         self.controller.act(obs, 1, &mut a);
         self.acted = true;
@@ -282,46 +306,249 @@ mod tests {
         assert_eq!(r.observation()[246..], [0.4; 16]);
     }
 
+    /// Holds with `fault` on `bad`, keeps holding on missing frames, then recovers on the
+    /// next valid frame with the histories and filters started over.
+    fn holds_then_recovers(bad: Option<SensorFrame>, make: fn() -> Runtime, fault: Fault) {
+        let mut r = make();
+        for _ in 0..5 {
+            assert_eq!(r.tick(Some(&frame())).fault, None);
+        }
+        let out = r.tick(bad.as_ref());
+        assert_eq!(out, TickOutput::safe(fault), "held within the tick");
+        assert_eq!(out.leg_targets[..], DEFAULT_POSE[..12], "legs hold q0");
+        assert_eq!(out.wheel_velocity, [0.0; 4], "wheels brake");
+        assert!(r.trace().is_none());
+        // a missing frame is not valid input: the hold goes on
+        assert!(matches!(r.tick(None).fault, Some(Fault::Stale(_))));
+        let out = r.tick(Some(&frame()));
+        assert_eq!(out.fault, None, "recovers on valid input");
+        // … as at an episode's start: the fresh runtime's first tick, bit for bit
+        assert_eq!(out, make().tick(Some(&frame())));
+    }
+
     #[test]
-    fn the_watchdog_holds_within_the_tick_and_recovers() {
+    fn a_non_finite_input_holds_and_recovers() {
+        for k in 0..6 {
+            let mut bad = frame();
+            match k {
+                0 => bad.qd[3] = f32::NAN,
+                1 => bad.q[14] = f32::INFINITY,
+                2 => bad.ang_vel[1] = f32::NEG_INFINITY,
+                3 => bad.gravity = Some([0.0, f32::NAN, -1.0]),
+                4 => bad.command[2] = f32::NAN,
+                _ => {
+                    bad.gravity = None;
+                    bad.orientation_xyzw = [0.0, 0.0, f32::NAN, 1.0];
+                }
+            }
+            holds_then_recovers(Some(bad), || runtime(0.4), Fault::NonFiniteInput);
+        }
+    }
+
+    #[test]
+    fn an_out_of_range_command_holds_and_recovers() {
+        let [[lo, hi], _, [wlo, _]] = RuntimeConfig::default().command_range;
+        for (axis, v) in [(0, hi + 0.01), (0, lo - 0.01), (2, wlo - 0.01), (0, 3.0)] {
+            let mut bad = frame();
+            bad.command[axis] = v;
+            holds_then_recovers(Some(bad), || runtime(0.4), Fault::CommandOutOfRange);
+        }
+        // the range's ends are accepted
+        let mut r = runtime(0.4);
+        let mut edge = frame();
+        edge.command[0] = hi;
+        assert_eq!(r.tick(Some(&edge)).fault, None);
+    }
+
+    #[test]
+    fn a_stale_sensor_holds_after_three_ticks_and_recovers() {
         let mut r = runtime(0.4);
         assert_eq!(r.tick(None).fault, Some(Fault::Stale(1)), "no frame yet");
         assert_eq!(r.tick(Some(&frame())).fault, None);
-        let mut bad = frame();
-        bad.qd[3] = f32::NAN;
-        let out = r.tick(Some(&bad));
-        assert_eq!(out, TickOutput::safe(Fault::NonFiniteInput));
-        assert_eq!(out.leg_targets[..], DEFAULT_POSE[..12]);
-        assert_eq!(r.tick(Some(&frame())).fault, None, "recovers on valid input");
         // up to 3 missing frames reuse the last one; the 4th is a fault
         for _ in 0..3 {
             assert_eq!(r.tick(None).fault, None);
         }
         assert_eq!(r.tick(None).fault, Some(Fault::Stale(4)));
+        assert_eq!(r.tick(None).fault, Some(Fault::Stale(5)));
+        let out = r.tick(Some(&frame()));
+        assert_eq!(out.fault, None, "recovers on valid input");
+        assert_eq!(out, runtime(0.4).tick(Some(&frame())), "as at an episode's start");
+    }
+
+    /// A rejected frame is no frame: after a run of them a missing frame does not "recover"
+    /// onto the last valid one, however old it is.
+    #[test]
+    fn rejected_frames_count_towards_staleness() {
+        let mut r = runtime(0.4);
         assert_eq!(r.tick(Some(&frame())).fault, None);
-        let mut fast = frame();
-        fast.command[0] = 3.0;
-        assert_eq!(r.tick(Some(&fast)).fault, Some(Fault::CommandOutOfRange));
-        fast.command[0] = f32::INFINITY;
-        assert_eq!(r.tick(Some(&fast)).fault, Some(Fault::NonFiniteInput));
-        let mut nan_ctl = runtime(f32::NAN);
-        assert_eq!(nan_ctl.tick(Some(&frame())).fault, Some(Fault::NonFiniteAction));
+        let mut bad = frame();
+        bad.q[0] = f32::NAN;
+        for _ in 0..10 {
+            assert_eq!(r.tick(Some(&bad)).fault, Some(Fault::NonFiniteInput));
+        }
+        assert_eq!(r.tick(None).fault, Some(Fault::Stale(11)));
+        // one rejected frame between valid ones, then missing ones: still held until valid input
+        let mut r = runtime(0.4);
+        r.tick(Some(&frame()));
+        r.tick(Some(&bad));
+        assert_eq!(r.tick(None).fault, Some(Fault::Stale(2)));
+        assert_eq!(r.tick(Some(&frame())).fault, None);
     }
 
     #[test]
-    fn outputs_stay_inside_the_joint_and_speed_limits() {
-        for a in [1e6f32, -1e6, 37.0, -0.7] {
-            let mut r = runtime(a);
-            for _ in 0..50 {
-                let out = r.tick(Some(&frame()));
+    fn a_non_finite_action_holds_and_recovers() {
+        let bad = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        struct Switch(std::sync::Arc<std::sync::atomic::AtomicBool>);
+        impl Controller for Switch {
+            fn obs_dim(&self) -> usize {
+                POLICY_OBS
+            }
+            fn action_dim(&self) -> usize {
+                ACTIONS
+            }
+            fn act(&mut self, _obs: &[f32], _batch: usize, actions: &mut [f32]) {
+                let nan = self.0.load(std::sync::atomic::Ordering::Relaxed);
+                actions.fill(if nan { f32::NAN } else { 0.4 });
+            }
+        }
+        let mut r = Runtime::new(Box::new(Switch(bad.clone())), "switch".into(), RuntimeConfig::default());
+        for _ in 0..5 {
+            assert_eq!(r.tick(Some(&frame())).fault, None);
+        }
+        bad.store(true, std::sync::atomic::Ordering::Relaxed);
+        assert_eq!(r.tick(Some(&frame())), TickOutput::safe(Fault::NonFiniteAction));
+        assert_eq!(r.tick(Some(&frame())).fault, Some(Fault::NonFiniteAction));
+        assert!(
+            matches!(r.tick(None).fault, Some(Fault::Stale(_))),
+            "a missing frame does not recover"
+        );
+        bad.store(false, std::sync::atomic::Ordering::Relaxed);
+        let out = r.tick(Some(&frame()));
+        assert_eq!(
+            out,
+            runtime(0.4).tick(Some(&frame())),
+            "recovers as at an episode's start"
+        );
+    }
+
+    /// Counts resets.
+    struct Counting(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+    impl Controller for Counting {
+        fn obs_dim(&self) -> usize {
+            POLICY_OBS
+        }
+        fn action_dim(&self) -> usize {
+            ACTIONS
+        }
+        fn act(&mut self, _obs: &[f32], _batch: usize, actions: &mut [f32]) {
+            actions.fill(0.1);
+        }
+        fn reset(&mut self) {
+            self.0.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+
+    #[test]
+    fn a_reset_and_a_recovery_reset_the_controllers_state() {
+        let n = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let mut r = Runtime::new(Box::new(Counting(n.clone())), "c".into(), RuntimeConfig::default());
+        r.tick(Some(&frame()));
+        r.reset();
+        assert_eq!(n.load(std::sync::atomic::Ordering::Relaxed), 1);
+        let mut bad = frame();
+        bad.command[0] = 9.0;
+        r.tick(Some(&bad));
+        r.tick(Some(&frame()));
+        assert_eq!(n.load(std::sync::atomic::Ordering::Relaxed), 2, "recovery starts over");
+    }
+
+    /// Property-style: random and adversarial frames (NaN, ±∞, huge, out-of-range commands,
+    /// missing frames) against controllers whose actions are random, huge, alternating or
+    /// non-finite; no output ever leaves the joint position and wheel-speed limits, every
+    /// output is finite, and a held tick is exactly the safe output.
+    #[test]
+    fn outputs_stay_inside_the_limits_under_random_and_adversarial_input() {
+        use locowm_nn::{Rng, RngExt, SeedableRng};
+        /// Actions drawn from `rng` with a mix of magnitudes and non-finite values.
+        struct Wild(Rng);
+        impl Controller for Wild {
+            fn obs_dim(&self) -> usize {
+                POLICY_OBS
+            }
+            fn action_dim(&self) -> usize {
+                ACTIONS
+            }
+            fn act(&mut self, _obs: &[f32], _batch: usize, actions: &mut [f32]) {
+                let mode: u32 = self.0.random_range(0..6);
+                for a in actions.iter_mut() {
+                    *a = match mode {
+                        0 => self.0.random_range(-3.0..3.0),
+                        1 => self.0.random_range(-1e6..1e6),
+                        2 => {
+                            if self.0.random_bool(0.5) {
+                                f32::MAX
+                            } else {
+                                f32::MIN
+                            }
+                        }
+                        3 => [f32::NAN, f32::INFINITY, 1e30, -1e30][self.0.random_range(0..4)],
+                        _ => self.0.random_range(-50.0..50.0),
+                    };
+                }
+            }
+        }
+        let special = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e30, -1e30, 0.0];
+        let mut rng = Rng::seed_from_u64(20);
+        let mut held = 0usize;
+        for trial in 0..20u64 {
+            let mut r = Runtime::new(
+                Box::new(Wild(Rng::seed_from_u64(100 + trial))),
+                "wild".into(),
+                RuntimeConfig::default(),
+            );
+            for _ in 0..300 {
+                let roll: f32 = rng.random();
+                let f = if roll < 0.1 {
+                    None
+                } else {
+                    let mut f = frame();
+                    f.command = [rng.random_range(-3.0..3.0), 0.0, rng.random_range(-1.5..1.5)];
+                    for v in f.q.iter_mut().chain(f.qd.iter_mut()).chain(f.ang_vel.iter_mut()) {
+                        *v = rng.random_range(-40.0..40.0);
+                    }
+                    if roll < 0.3 {
+                        let k = rng.random_range(0..16);
+                        f.q[k] = special[rng.random_range(0..special.len())];
+                    }
+                    if roll > 0.9 {
+                        f.gravity = None;
+                        f.orientation_xyzw = std::array::from_fn(|_| rng.random_range(-2.0..2.0));
+                    }
+                    Some(f)
+                };
+                let out = r.tick(f.as_ref());
                 for k in 0..12 {
                     assert!(
                         (LEG_LOWER[k]..=LEG_UPPER[k]).contains(&out.leg_targets[k]),
-                        "{a}: joint {k}"
+                        "trial {trial}: joint {k}: {}",
+                        out.leg_targets[k]
                     );
                 }
-                assert!(out.wheel_velocity.iter().all(|w| w.abs() <= WHEEL_SPEED_LIMIT), "{a}");
+                assert!(
+                    out.wheel_velocity.iter().all(|w| w.abs() <= WHEEL_SPEED_LIMIT),
+                    "{out:?}"
+                );
+                assert!(out.action.iter().all(|a| a.is_finite()), "{out:?}");
+                if let Some(fault) = out.fault {
+                    held += 1;
+                    assert_eq!(out, TickOutput::safe(fault));
+                }
             }
         }
+        assert!(
+            held > 500,
+            "the adversarial inputs reached the watchdog: {held} held ticks"
+        );
     }
 }

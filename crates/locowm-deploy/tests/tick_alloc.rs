@@ -65,6 +65,7 @@ fn ticks_allocate_nothing(precision: InferencePrecision) {
                 tick: t,
                 frame: f,
                 fresh: f.is_some(),
+                observed: rt.observed(),
                 observation,
                 out,
                 parts: rt.trace().as_ref().and_then(TickParts::from_trace),

@@ -517,7 +517,8 @@ fn tempdir(name: &str) -> PathBuf {
 #[test]
 fn issue_20_deploy_sim_acts_as_the_eval_controller() {
     use locowm_adapter::MlpController;
-    use locowm_eval::deploy_sim::{SimRobot, run_deploy_sim};
+    use locowm_deploy::io::run;
+    use locowm_eval::deploy_sim::SimRobot;
     use locowm_sim::{EnvConfig, Go2wVecEnv, Randomization, TerrainChoice};
     let model = RobotModel::load(&default_urdf()).unwrap();
     let cfg = EnvConfig {
@@ -551,7 +552,7 @@ fn issue_20_deploy_sim_acts_as_the_eval_controller() {
         "mlp".into(),
         locowm_deploy::RuntimeConfig::default(),
     );
-    let report = run_deploy_sim(&mut rt, &mut SimRobot::new(env), ticks, None);
+    let report = run(&mut rt, &mut SimRobot::new(env), ticks, None);
     assert_eq!(report.faults, vec![]);
     assert!(report.episodes >= 2, "3 s episodes: {} ended", report.episodes);
     for (t, (x, y)) in direct.iter().zip(&report.actions).enumerate() {
@@ -562,12 +563,124 @@ fn issue_20_deploy_sim_acts_as_the_eval_controller() {
     }
 }
 
+/// Issue 20: the committed LocoWM checkpoint (base policy, world model, adapter), loaded by the
+/// deploy runtime from its manifest and driven on raw sensor frames whose joint targets go to
+/// the simulator's motors, acts as the evaluation's controller on the simulator's own
+/// observation, tick for tick and bit for bit, on the scripted speed steps with the payload.
+/// The runtime's clamps never bind here (asserted), so the two simulators see the same targets.
+#[test]
+fn issue_20_deploy_sim_acts_as_the_eval_controller_with_the_committed_locowm() {
+    use locowm_deploy::io::run;
+    use locowm_eval::deploy_sim::{DeployScenario, SimRobot};
+    let root = locowm_sim::workspace_root().0;
+    let dir = root.join("assets/checkpoints/locowm");
+    let sc = DeployScenario::load(&root.join("scenarios/deploy-steps.toml")).unwrap();
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let ticks = 300;
+    // the evaluation's way: the controller on the simulator's observation, raw actions in
+    let mut ctl = load_controller(&dir, Verify::Manifest).unwrap().controller;
+    let mut env = sc.env(model.clone());
+    let mut direct = Vec::new();
+    let mut a = vec![0.0f32; 16];
+    for _ in 0..ticks {
+        ctl.act(env.observations().0, 1, &mut a);
+        direct.push(<[f32; 16]>::try_from(&a[..]).unwrap());
+        let o = env.step(&a);
+        assert!(!(o.terminated[0] || o.truncated[0]), "one episode");
+    }
+    // the deploy runtime's way
+    let mut rt = locowm_deploy::Runtime::load(&dir, locowm_deploy::RuntimeConfig::default()).unwrap();
+    assert_eq!(rt.label(), "LocoWM");
+    let report = run(&mut rt, &mut SimRobot::new(sc.env(model)), ticks, None);
+    assert_eq!(report.faults, vec![]);
+    let mut path = locowm_spec::ActionPath::default();
+    let alpha = (
+        locowm_spec::lowpass_alpha(locowm_spec::LEG_FILTER_HZ, 0.02),
+        locowm_spec::lowpass_alpha(locowm_spec::WHEEL_FILTER_HZ, 0.02),
+    );
+    for (t, (x, (y, out))) in direct
+        .iter()
+        .zip(report.actions.iter().zip(&report.outputs))
+        .enumerate()
+    {
+        assert!(
+            x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
+            "tick {t}: {x:?} vs {y:?}"
+        );
+        let unclamped = path.step(y, alpha.0, alpha.1);
+        assert_eq!(out.leg_targets[..], unclamped[..12], "tick {t}: a leg clamp bound");
+        assert_eq!(out.wheel_velocity[..], unclamped[12..], "tick {t}: a wheel clamp bound");
+    }
+    assert!(direct.iter().any(|a| a.iter().any(|&v| v.abs() > 0.1)), "it moved");
+}
+
+/// Issue 20: every committed method's checkpoint loads into the deploy runtime through its
+/// manifest, with its label, and runs a tick on a frame at rest.
+#[test]
+fn issue_20_every_committed_method_loads_into_the_runtime() {
+    let root = locowm_sim::workspace_root().0.join("assets/checkpoints");
+    let frame = locowm_deploy::SensorFrame {
+        command: [0.5, 0.0, 0.0],
+        gravity: Some([0.0, 0.0, -1.0]),
+        q: locowm_spec::DEFAULT_POSE,
+        ..Default::default()
+    };
+    for (dir, label) in [
+        ("stage1", "Base Policy"),
+        ("e2e", "End-to-End"),
+        ("react", "React"),
+        ("recon", "Recon"),
+        ("locowm", "LocoWM"),
+        ("wmqp", "WM-QP"),
+    ] {
+        let mut rt = locowm_deploy::Runtime::load(&root.join(dir), locowm_deploy::RuntimeConfig::default())
+            .unwrap_or_else(|e| panic!("{dir}: {e}"));
+        assert_eq!(rt.label(), label, "{dir}");
+        for _ in 0..3 {
+            let out = rt.tick(Some(&frame));
+            assert_eq!(out.fault, None, "{dir}");
+            assert!(out.action.iter().all(|a| a.is_finite()), "{dir}");
+        }
+        assert_eq!(rt.trace().is_some(), !matches!(dir, "stage1" | "e2e"), "{dir}: parts");
+    }
+}
+
+/// Issue 20: the committed deploy scenarios load; a mutated one fails naming the file and field.
+#[test]
+fn issue_20_deploy_scenarios_load_and_bad_ones_fail_clearly() {
+    use locowm_eval::deploy_sim::DeployScenario;
+    let root = locowm_sim::workspace_root().0;
+    let sc = DeployScenario::load(&root.join("scenarios/deploy-steps.toml")).unwrap();
+    assert_eq!((sc.seconds, sc.payload), (15.0, true));
+    let good = std::fs::read_to_string(root.join("scenarios/deploy-steps.toml")).unwrap();
+    let dir = tempdir("deploy-scenarios");
+    let seconds_line = good
+        .lines()
+        .find(|l| l.trim_start().starts_with("seconds"))
+        .expect("a seconds line")
+        .to_string();
+    for (bad, field) in [
+        (good.replace(&seconds_line, "seconds = nan"), "seconds"),
+        (good.replace(&seconds_line, "seconds = -1.0"), "seconds"),
+        (good.replace(&seconds_line, "seconds = 1e9"), "seconds"),
+        (good.replace(&seconds_line, ""), "seconds"),
+        (format!("speed = 3.0\n{good}"), "speed"),
+        (good.replace("terrain", "terain"), "terain"),
+    ] {
+        let p = dir.join("bad.toml");
+        std::fs::write(&p, &bad).unwrap();
+        let e = DeployScenario::load(&p).unwrap_err();
+        assert!(e.contains("bad.toml") && e.contains(field), "{field}: {e}");
+    }
+}
+
 /// Issue 20: the flight record of a composed controller holds each tick's base action,
 /// forecast and residual, and they compose the executed action bit for bit.
 #[test]
 fn issue_20_flight_record_holds_the_parts() {
     use locowm_adapter::ResidualController;
-    use locowm_eval::deploy_sim::{SimRobot, run_deploy_sim};
+    use locowm_deploy::io::run;
+    use locowm_eval::deploy_sim::SimRobot;
     use locowm_sim::{EnvConfig, Go2wVecEnv};
     use locowm_wm::WorldModel;
     let model = RobotModel::load(&default_urdf()).unwrap();
@@ -589,7 +702,7 @@ fn issue_20_flight_record_holds_the_parts() {
     env.reset(3);
     let path = tempdir("flight-parts").join("flight.mcap");
     let mut rec = locowm_deploy::Recorder::create(&path, 0.02).unwrap();
-    let report = run_deploy_sim(&mut rt, &mut SimRobot::new(env), 60, Some(&mut rec));
+    let report = run(&mut rt, &mut SimRobot::new(env), 60, Some(&mut rec));
     assert_eq!(rec.finish().unwrap(), 60);
     let bytes = std::fs::read(&path).unwrap();
     let msgs: Vec<serde_json::Value> = mcap::MessageStream::new(&bytes)

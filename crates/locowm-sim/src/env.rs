@@ -486,10 +486,28 @@ impl Go2wVecEnv {
     /// # Panics
     /// If `actions` has the wrong length.
     pub fn step(&mut self, actions: &[f32]) -> StepOutput<'_> {
-        assert_eq!(actions.len(), self.envs.len() * ACTIONS, "step: actions shape");
+        self.drive(actions, Drive::Raw)
+    }
+
+    /// One control step for every environment driven by joint targets (`num_envs × 16`: 12
+    /// leg positions, rad, then 4 wheel velocities, rad/s) instead of raw actions: a deploy
+    /// runtime's output, which has already run the action path and its clamps. The targets go
+    /// through the same actuator delay line and PD motors as [`Go2wVecEnv::step`]'s; a
+    /// non-finite target holds q0 (legs) or 0 (wheels). The action filter is set to the state
+    /// that would give these targets, and the environment's own last-action observation term
+    /// and action-rate rewards read that filtered action (there is no raw action to read).
+    ///
+    /// # Panics
+    /// If `targets` has the wrong length.
+    pub fn step_targets(&mut self, targets: &[f32]) -> StepOutput<'_> {
+        self.drive(targets, Drive::Targets)
+    }
+
+    fn drive(&mut self, input: &[f32], kind: Drive) -> StepOutput<'_> {
+        assert_eq!(input.len(), self.envs.len() * ACTIONS, "step: actions shape");
         let (ctx, envs) = self.split();
-        envs.par_iter_mut().zip(actions.par_chunks(ACTIONS)).for_each(|(e, a)| {
-            e.control_step(&ctx, a);
+        envs.par_iter_mut().zip(input.par_chunks(ACTIONS)).for_each(|(e, a)| {
+            e.control_step(&ctx, a, kind);
         });
         self.gather();
         StepOutput {
@@ -1119,14 +1137,30 @@ impl Env {
         }
     }
 
-    fn control_step(&mut self, ctx: &Ctx, raw: &[f32]) {
-        // 1. Action processing: raw → low-pass → targets.
+    fn control_step(&mut self, ctx: &Ctx, input: &[f32], kind: Drive) {
+        // 1. Action processing: raw → low-pass → targets (or the targets themselves).
         self.prev_action = self.action;
-        for k in 0..16 {
-            self.action[k] = if raw[k].is_finite() { raw[k] } else { 0.0 };
-        }
-        // locowm-spec's action path, the one deployment runs
-        let targets = self.filtered.step(&self.action, ctx.alpha_leg, ctx.alpha_wheel);
+        let targets = match kind {
+            Drive::Raw => {
+                for k in 0..16 {
+                    self.action[k] = if input[k].is_finite() { input[k] } else { 0.0 };
+                }
+                // locowm-spec's action path, the one deployment runs
+                self.filtered.step(&self.action, ctx.alpha_leg, ctx.alpha_wheel)
+            }
+            Drive::Targets => {
+                let t: [f32; 16] = std::array::from_fn(|k| {
+                    if input[k].is_finite() {
+                        input[k]
+                    } else {
+                        locowm_spec::DEFAULT_POSE[k]
+                    }
+                });
+                self.filtered = locowm_spec::ActionPath::giving(&t);
+                self.action = self.filtered.filtered;
+                t
+            }
+        };
         // 2. Physics substeps through the delay line.
         let (force_b, torque_b) = self.wrench;
         let mut v_before = Vector::ZERO;
@@ -1438,4 +1472,13 @@ impl Env {
             grav[2],
         ];
     }
+}
+
+/// What drives a control step (see [`Go2wVecEnv::step_targets`]).
+#[derive(Clone, Copy, Debug)]
+enum Drive {
+    /// Raw policy actions, through the action path.
+    Raw,
+    /// Joint targets, as a deploy runtime sends them.
+    Targets,
 }

@@ -288,6 +288,20 @@ impl ActionPath {
         }
         targets
     }
+
+    /// The filter state whose targets are `targets` (12 leg positions, rad, then 4 wheel
+    /// velocities, rad/s): the inverse of [`ActionPath::step`]'s scale and offset.
+    pub fn giving(targets: &[f32; ACTIONS]) -> Self {
+        Self {
+            filtered: std::array::from_fn(|k| {
+                if k < 12 {
+                    (targets[k] - DEFAULT_POSE[k]) / LEG_ACTION_SCALE
+                } else {
+                    targets[k] / WHEEL_ACTION_SCALE
+                }
+            }),
+        }
+    }
 }
 
 /// First-order low-pass coefficient at control period `dt` for cut-off `hz`.
@@ -328,5 +342,27 @@ mod tests {
             (18, 36, 54, 150)
         );
         assert_eq!(obs::frame(obs::COMMAND, 3, HISTORY - 1), 15, "the newest command");
+    }
+
+    #[test]
+    fn the_action_path_by_hand_and_its_inverse() {
+        let mut p = ActionPath::default();
+        let mut raw = [0.0f32; ACTIONS];
+        raw[1] = 2.0; // thigh
+        raw[12] = -1.0; // wheel
+        raw[2] = f32::NAN; // counts as 0
+        let t = p.step(&raw, 0.5, 0.25);
+        // legs: q0 + 0.25 · (0.5 · 2); wheels: 10 · (0.25 · −1)
+        assert_eq!(t[1], 0.8 + 0.25);
+        assert_eq!(t[2], -1.5);
+        assert_eq!(t[12], -2.5);
+        // the inverse, up to the rounding of q0 + 0.25 · f
+        let q = ActionPath::giving(&t);
+        assert!((q.filtered[1] - 1.0).abs() < 1e-6, "{}", q.filtered[1]);
+        assert_eq!(q.filtered[12], -0.25);
+        assert_eq!(q.filtered[2], 0.0);
+        let mut again = q;
+        let t2 = again.step(&q.filtered, 1.0, 1.0);
+        assert!(t.iter().zip(&t2).all(|(a, b)| (a - b).abs() < 1e-6));
     }
 }

@@ -1,0 +1,230 @@
+//! The robot side of the runtime: [`RobotIo`], what a robot (or a simulator standing in for
+//! one) exchanges with the runtime each tick — raw sensor frames in, joint targets out — and
+//! the loops built on it: [`run`] (the 50 Hz loop, optionally into the flight recorder),
+//! [`record_frames`], and the replay helpers the latency benchmark uses ([`tick_latency`],
+//! [`max_action_difference`]).
+
+use crate::{Fault, Recorder, Runtime, SensorFrame, TickOutput, TickParts, TickRecord};
+use locowm_spec::POLICY_OBS;
+
+/// What a robot exchanges with the runtime each tick.
+pub trait RobotIo {
+    /// This tick's sensor frame, or `None` when no message arrived.
+    fn read(&mut self) -> Option<SensorFrame>;
+    /// Applies the runtime's output — [`TickOutput::leg_targets`] to the leg joints' position
+    /// controllers, [`TickOutput::wheel_velocity`] to the wheels' velocity controllers; returns
+    /// true when the robot's episode ended (the runtime starts over).
+    fn write(&mut self, out: &TickOutput) -> bool;
+}
+
+/// What a run of the loop did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunReport {
+    /// Ticks run.
+    pub ticks: usize,
+    /// The raw action of every tick (zeros on held ticks).
+    pub actions: Vec<[f32; 16]>,
+    /// The output of every tick.
+    pub outputs: Vec<TickOutput>,
+    /// Episodes that ended.
+    pub episodes: usize,
+    /// Ticks the watchdog held the robot, by fault (`Stale` counts are folded into one entry
+    /// per count).
+    pub faults: Vec<(Fault, usize)>,
+}
+
+impl RunReport {
+    /// Ticks held, whatever the fault.
+    pub fn held(&self) -> usize {
+        self.faults.iter().map(|(_, n)| n).sum()
+    }
+}
+
+/// Runs `runtime` against `robot` for `ticks` ticks, each tick into `recorder` when given.
+pub fn run(
+    runtime: &mut Runtime,
+    robot: &mut dyn RobotIo,
+    ticks: usize,
+    mut recorder: Option<&mut Recorder>,
+) -> RunReport {
+    let mut report = RunReport::default();
+    for tick in 0..ticks {
+        let frame = robot.read();
+        let out = runtime.tick(frame.as_ref());
+        if let Some(r) = recorder.as_deref_mut() {
+            let mut observation = [0.0f32; POLICY_OBS];
+            observation.copy_from_slice(runtime.observation());
+            r.record(TickRecord {
+                tick: tick as u64,
+                frame,
+                fresh: frame.is_some(),
+                observed: runtime.observed(),
+                observation,
+                out,
+                parts: runtime.trace().as_ref().and_then(TickParts::from_trace),
+            });
+        }
+        if let Some(f) = out.fault {
+            match report.faults.iter_mut().find(|(g, _)| *g == f) {
+                Some((_, n)) => *n += 1,
+                None => report.faults.push((f, 1)),
+            }
+        }
+        report.actions.push(out.action);
+        report.outputs.push(out);
+        if robot.write(&out) {
+            runtime.reset();
+            report.episodes += 1;
+        }
+        report.ticks += 1;
+    }
+    report
+}
+
+/// The sensor frames `runtime` meets driving `robot` for `ticks` ticks (episodes restarted as
+/// they end), to replay through other runtimes: the latency benchmark's input.
+pub fn record_frames(runtime: &mut Runtime, robot: &mut dyn RobotIo, ticks: usize) -> Vec<SensorFrame> {
+    let mut frames = Vec::with_capacity(ticks);
+    for _ in 0..ticks {
+        let Some(f) = robot.read() else { continue };
+        let out = runtime.tick(Some(&f));
+        frames.push(f);
+        if robot.write(&out) {
+            runtime.reset();
+        }
+    }
+    frames
+}
+
+/// The largest |difference| between two runtimes' raw actions over the same frames (both reset
+/// first): e.g. half against f32 weights.
+pub fn max_action_difference(a: &mut Runtime, b: &mut Runtime, frames: &[SensorFrame]) -> f32 {
+    a.reset();
+    b.reset();
+    let mut worst = 0.0f32;
+    for f in frames {
+        let (x, y) = (a.tick(Some(f)), b.tick(Some(f)));
+        for (p, q) in x.action.iter().zip(&y.action) {
+            worst = worst.max((p - q).abs());
+        }
+    }
+    worst
+}
+
+/// One tick's latency percentiles, µs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TickLatency {
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Slowest tick.
+    pub max_us: f64,
+}
+
+/// Times `runtime.tick` on each frame (after 20 warm-up ticks and a reset), batch 1 on the
+/// calling thread; `None` when `frames` is empty.
+pub fn tick_latency(runtime: &mut Runtime, frames: &[SensorFrame]) -> Option<TickLatency> {
+    if frames.is_empty() {
+        return None;
+    }
+    for f in frames.iter().take(20) {
+        runtime.tick(Some(f));
+    }
+    runtime.reset();
+    let mut t: Vec<f64> = frames
+        .iter()
+        .map(|f| {
+            let t0 = std::time::Instant::now();
+            std::hint::black_box(runtime.tick(Some(f)));
+            t0.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    let at = |q: f64| t[((t.len() - 1) as f64 * q).round() as usize];
+    Some(TickLatency {
+        p50_us: at(0.5),
+        p99_us: at(0.99),
+        max_us: t[t.len() - 1],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::RuntimeConfig;
+    use locowm_adapter::Controller;
+    use locowm_spec::{ACTIONS, DEFAULT_POSE};
+
+    /// Returns the newest command's vx as every action.
+    struct Echo;
+    impl Controller for Echo {
+        fn obs_dim(&self) -> usize {
+            POLICY_OBS
+        }
+        fn action_dim(&self) -> usize {
+            ACTIONS
+        }
+        fn act(&mut self, obs: &[f32], _batch: usize, actions: &mut [f32]) {
+            actions.fill(obs[15]);
+        }
+    }
+
+    /// A scripted robot: drops the frames of `gaps`, ends its episode at `end`, and keeps
+    /// what it was sent.
+    struct Scripted {
+        tick: usize,
+        gaps: std::ops::Range<usize>,
+        end: usize,
+        sent: Vec<TickOutput>,
+    }
+    impl RobotIo for Scripted {
+        fn read(&mut self) -> Option<SensorFrame> {
+            (!self.gaps.contains(&self.tick)).then(|| SensorFrame {
+                command: [0.5, 0.0, 0.0],
+                gravity: Some([0.0, 0.0, -1.0]),
+                q: DEFAULT_POSE,
+                ..SensorFrame::default()
+            })
+        }
+        fn write(&mut self, out: &TickOutput) -> bool {
+            self.sent.push(*out);
+            self.tick += 1;
+            self.tick == self.end
+        }
+    }
+
+    #[test]
+    fn the_loop_holds_through_a_dropout_and_sends_every_output() {
+        let mut rt = Runtime::new(Box::new(Echo), "echo".into(), RuntimeConfig::default());
+        let mut robot = Scripted {
+            tick: 0,
+            gaps: 10..16,
+            end: 30,
+            sent: Vec::new(),
+        };
+        let report = run(&mut rt, &mut robot, 40, None);
+        assert_eq!((report.ticks, report.episodes), (40, 1));
+        // 6 missing frames: 3 reuse the last, 3 are held
+        assert_eq!(
+            report.faults,
+            vec![(Fault::Stale(4), 1), (Fault::Stale(5), 1), (Fault::Stale(6), 1)]
+        );
+        assert_eq!(report.held(), 3);
+        assert_eq!(robot.sent, report.outputs, "the robot got every output");
+        assert!(
+            report.outputs[..13]
+                .iter()
+                .all(|o| o.fault.is_none() && o.action == [0.5; 16])
+        );
+        assert_eq!(report.outputs[16].fault, None, "recovered on the first frame back");
+    }
+
+    #[test]
+    fn latency_needs_frames() {
+        let mut rt = Runtime::new(Box::new(Echo), "echo".into(), RuntimeConfig::default());
+        assert_eq!(tick_latency(&mut rt, &[]), None);
+        let l = tick_latency(&mut rt, &[SensorFrame::default(); 30]).unwrap();
+        assert!(l.p50_us <= l.p99_us && l.p99_us <= l.max_us);
+    }
+}
