@@ -1,5 +1,5 @@
 //! `cargo xtask deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap]
-//! [--precision f32|f16|int8]`: the deploy
+//! [--precision f32|f16|int8] [--prime]`: the deploy
 //! runtime (`locowm_deploy::Runtime`) against the simulator at 50 Hz, raw sensor frames only
 //! (`locowm_deploy::RobotIo`, implemented by `locowm_eval::deploy_sim::SimRobot`).
 
@@ -22,6 +22,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     let ticks: Option<usize> = flags.parsed("--ticks")?;
     let record = flags.value("--record")?.map(PathBuf::from);
     let precision = crate::eval::precision_flag(&mut flags)?;
+    let prime = flags.switch("--prime");
     flags.finish()?;
     let sc = match &scenario {
         Some(p) => DeployScenario::load(&crate::paths::resolve(p)?).map_err(anyhow::Error::msg)?,
@@ -33,6 +34,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     }
     let cfg = locowm_deploy::RuntimeConfig {
         precision,
+        prime,
         ..Default::default()
     };
     let mut rt = locowm_deploy::Runtime::load(&controller, cfg)?;
@@ -50,6 +52,12 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         eprintln!(
             "flight recorder: {n} ticks in {} ({dropped} dropped)",
             record.as_deref().map(|p| p.display().to_string()).unwrap_or_default()
+        );
+    }
+    if prime && !rt.priming() {
+        eprintln!(
+            "--prime: {} does not split its steps (WM-QP); every tick computes everything",
+            rt.label()
         );
     }
     let k = robot.env.base_kinematics(0);
@@ -72,5 +80,8 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
                 .join(", ")
         },
     );
+    for (name, n) in rt.counters() {
+        eprintln!("{name}: {n}");
+    }
     Ok(())
 }

@@ -90,7 +90,7 @@ commands:
                       booktabs table.tex, and for accel/push the figures (PNG and SVG);
                       --record adds one Foxglove MCAP replay per recorded trial (the first K,
                       default 1, of every condition): link transforms, scene, state
-  deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap] [--precision f32|f16|int8]
+  deploy-sim --controller <dir> [--scenario FILE] [--ticks N] [--record FILE.mcap] [--precision f32|f16|int8] [--prime]
                       the deploy runtime (observation from raw sensor frames, the action
                       path, the watchdog) against the simulator at 50 Hz; a scenario TOML
                       gives terrain, seconds, seed, payload and the command profile;

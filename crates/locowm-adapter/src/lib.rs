@@ -17,7 +17,7 @@
 pub mod checkpoint;
 pub mod wmqp;
 
-use locowm_nn::{InferencePrecision, Mlp, MlpWorkspace, Parallelism};
+use locowm_nn::{FirstLayerSplit, InferencePrecision, Mlp, MlpWorkspace, Parallelism};
 use locowm_wm::SubstatePredictor;
 
 /// Batched deterministic control: observations in, actions out.
@@ -42,6 +42,24 @@ pub trait Controller {
     /// on.
     fn trace(&self, _row: usize) -> Option<Trace<'_>> {
         None
+    }
+    /// Splits batch-1 steps by when their inputs are known — deployment's latency path:
+    /// `late` lists the observation entries that arrive with a step's frame; the others are
+    /// known a step earlier and handed to [`Controller::prime`] between steps, so the step
+    /// itself only computes what depends on the late entries. Returns whether the controller
+    /// splits (false by default; then `prime` does nothing and `act_primed` is `act`). Call it
+    /// after setting the networks' inference precision.
+    fn enable_priming(&mut self, _late: &[usize]) -> bool {
+        false
+    }
+    /// Precomputes what the next [`Controller::act_primed`] reads from the known entries of
+    /// `next_obs` (its late entries are ignored).
+    fn prime(&mut self, _next_obs: &[f32]) {}
+    /// One batch-1 step on the whole observation through the primed parts (each recomputed
+    /// when the observation's known entries are not the primed ones): `act`'s action up to
+    /// the rounding of the first layers' split sums.
+    fn act_primed(&mut self, obs: &[f32], action: &mut [f32]) {
+        self.act(obs, 1, action);
     }
 }
 
@@ -83,6 +101,7 @@ pub struct MlpController {
     /// The actor network.
     pub net: Mlp,
     ws: MlpWorkspace,
+    split: Option<FirstLayerSplit>,
 }
 
 impl MlpController {
@@ -91,7 +110,13 @@ impl MlpController {
         Self {
             ws: net.workspace(1),
             net,
+            split: None,
         }
+    }
+
+    /// Its first layer's split, when priming is enabled.
+    pub fn split(&self) -> Option<&FirstLayerSplit> {
+        self.split.as_ref()
     }
 }
 
@@ -113,6 +138,25 @@ impl Controller for MlpController {
             self.ws = self.net.workspace(batch);
         }
         actions.copy_from_slice(self.net.forward(obs, batch, &mut self.ws, Parallelism::from_pool()));
+    }
+    fn enable_priming(&mut self, late: &[usize]) -> bool {
+        self.split = self.net.split_first_layer(late).ok();
+        self.split.is_some()
+    }
+    /// With priming enabled, `prime_misses`: steps that computed their first layer whole.
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        self.split.iter().map(|s| ("prime_misses", s.misses())).collect()
+    }
+    fn prime(&mut self, next_obs: &[f32]) {
+        if let Some(s) = self.split.as_mut() {
+            self.net.prime_one(s, next_obs);
+        }
+    }
+    fn act_primed(&mut self, obs: &[f32], action: &mut [f32]) {
+        match self.split.as_mut() {
+            Some(s) => action.copy_from_slice(self.net.finish_one(s, obs, &mut self.ws)),
+            None => self.act(obs, 1, action),
+        }
     }
 }
 
@@ -213,6 +257,59 @@ impl<W: SubstatePredictor> Controller for ResidualController<W> {
     fn trace(&self, row: usize) -> Option<Trace<'_>> {
         trace_row(&self.base_action, &self.forecast, &self.residual, row, self.batch)
     }
+    /// With priming enabled, `prime_misses` of the base policy and of the adapter.
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        match (self.base.split(), self.adapter.split()) {
+            (Some(b), Some(a)) => vec![("prime_misses_base", b.misses()), ("prime_misses_adapter", a.misses())],
+            _ => Vec::new(),
+        }
+    }
+    /// Splits all three parts: the base policy on `late`, the predictor on `late` (and the
+    /// base action), the adapter on `late`, the base action and the forecast.
+    fn enable_priming(&mut self, late: &[usize]) -> bool {
+        let (od, ad) = (self.obs_dim(), self.action_dim());
+        let fd = self.predictor.horizon() * locowm_wm::SUBSTATE_DIM;
+        let adapter_late: Vec<usize> = late.iter().copied().chain(od..od + ad + fd).collect();
+        let ok = late.iter().all(|&i| i < od)
+            && self.base.enable_priming(late)
+            && self.predictor.enable_priming(late)
+            && self.adapter.enable_priming(&adapter_late);
+        if ok {
+            self.base_action.resize(ad, 0.0);
+            self.forecast.resize(fd, 0.0);
+            self.residual.resize(ad, 0.0);
+            self.input.resize(od + ad + fd, 0.0);
+        }
+        ok
+    }
+    fn prime(&mut self, next_obs: &[f32]) {
+        let (od, ad) = (self.obs_dim(), self.action_dim());
+        self.base.prime(next_obs);
+        self.predictor.prime(next_obs);
+        // the adapter's known entries: the observation's (its late ones are ignored)
+        let fd = self.predictor.horizon() * locowm_wm::SUBSTATE_DIM;
+        self.input.resize(od + ad + fd, 0.0);
+        self.input[..od].copy_from_slice(next_obs);
+        self.input[od..].fill(0.0);
+        self.adapter.prime(&self.input);
+    }
+    fn act_primed(&mut self, obs: &[f32], action: &mut [f32]) {
+        let (od, ad) = (self.obs_dim(), self.action_dim());
+        let fd = self.predictor.horizon() * locowm_wm::SUBSTATE_DIM;
+        self.base_action.resize(ad, 0.0);
+        self.forecast.resize(fd, 0.0);
+        self.residual.resize(ad, 0.0);
+        self.input.resize(od + ad + fd, 0.0);
+        self.base.act_primed(obs, &mut self.base_action);
+        self.predictor
+            .predict_primed(obs, &self.base_action, &mut self.forecast);
+        adapter_input(&obs[..od], &self.base_action, &self.forecast, 1, &mut self.input);
+        self.adapter.act_primed(&self.input, &mut self.residual);
+        for ((a, b), r) in action.iter_mut().zip(&self.base_action).zip(&self.residual) {
+            *a = b + r;
+        }
+        self.batch = 1;
+    }
 }
 
 /// React's forecast: `H × 9` zeros, whatever the observation (the adapter's input width stays
@@ -239,6 +336,9 @@ impl SubstatePredictor for ZeroForecast {
     }
     fn predict(&mut self, _: &[f32], _: &[f32], batch: usize, out: &mut [f32]) {
         out[..batch * self.horizon * locowm_wm::SUBSTATE_DIM].fill(0.0);
+    }
+    fn enable_priming(&mut self, late_obs: &[usize]) -> bool {
+        late_obs.iter().all(|&i| i < self.obs_dim)
     }
 }
 

@@ -730,14 +730,19 @@ pub fn bench_deploy(
     let mut rng = Rng::seed_from_u64(7);
     let adapter = Mlp::new(&MlpConfig::new(&[locowm_sim::spec::ADAPTER_IN, 256, 128, 16]), &mut rng);
     let (actor, wm) = (ck.actor()?, ck.substate_model("world_model.safetensors")?);
-    let locowm = |p: InferencePrecision| -> Result<Runtime> {
+    let locowm_with = |p: InferencePrecision, prime: bool| -> Result<Runtime> {
         let (mut a, mut w, mut r) = (actor.clone(), wm.clone(), adapter.clone());
         for net in [&mut a, &mut w.net, &mut r] {
             net.set_inference_precision(p)?;
         }
         let c = ResidualController::new(a, w, r);
-        Ok(Runtime::new(Box::new(c), "LocoWM".into(), RuntimeConfig::default()))
+        let cfg = RuntimeConfig {
+            prime,
+            ..RuntimeConfig::default()
+        };
+        Ok(Runtime::new(Box::new(c), "LocoWM".into(), cfg))
     };
+    let locowm = |p: InferencePrecision| locowm_with(p, false);
     let wmqp_dir = locowm_sim::workspace_root().0.join("target/bench-deploy/wmqp");
     let cfg = locowm_train::wmqp::WmQpConfig::from_toml_file(wmqp_profile)?;
     locowm_train::wmqp::make_wmqp(stage1, &cfg, &RobotModel::load(&default_urdf())?, &wmqp_dir)?;
@@ -749,6 +754,14 @@ pub fn bench_deploy(
             "LocoWM (random adapter), 8-bit weights",
             locowm(InferencePrecision::Int8)?,
         ),
+        (
+            "LocoWM (random adapter), primed",
+            locowm_with(InferencePrecision::F32, true)?,
+        ),
+        (
+            "LocoWM (random adapter), 8-bit weights, primed",
+            locowm_with(InferencePrecision::Int8, true)?,
+        ),
         ("WM-QP", Runtime::load(&wmqp_dir, RuntimeConfig::default())?),
     ];
     let mut rows = Vec::new();
@@ -756,11 +769,19 @@ pub fn bench_deploy(
         let l = tick_latency(rt, &frames).context("no frames recorded to time")?;
         if !as_json {
             eprintln!(
-                "{name:>38}: one tick p50 {:>8.1} µs, p99 {:>8.1} µs, max {:>8.1} µs",
-                l.p50_us, l.p99_us, l.max_us
+                "{name:>46}: one tick p50 {:>7.1} µs, p99 {:>7.1} µs, max {:>8.1} µs; with prepare_next p50 {:>7.1}, p99 {:>7.1}",
+                l.p50_us, l.p99_us, l.max_us, l.period_p50_us, l.period_p99_us
             );
         }
-        rows.push(json!({"case": name, "p50_us": l.p50_us, "p99_us": l.p99_us, "max_us": l.max_us}));
+        rows.push(json!({
+            "case": name,
+            "p50_us": l.p50_us,
+            "p99_us": l.p99_us,
+            "max_us": l.max_us,
+            "period_p50_us": l.period_p50_us,
+            "period_p99_us": l.period_p99_us,
+            "counters": rt.counters().into_iter().map(|(k, v)| json!({k: v})).collect::<Vec<_>>(),
+        }));
     }
     // what half and 8-bit weights cost in action, on the real base policy and world model
     let mut out = json!({"bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows});
@@ -768,9 +789,38 @@ pub fn bench_deploy(
         let error = max_action_difference(&mut locowm(InferencePrecision::F32)?, &mut locowm(p)?, &frames);
         let (name, label) = (p.name(), format!("LocoWM {} weights", p.name()));
         if !as_json {
-            eprintln!("{label:>38}: max |a_{name} − a_f32| {error:.2e} (raw action units)");
+            eprintln!("{label:>46}: max |a_{name} − a_f32| {error:.2e} (raw action units)");
         }
         out[format!("locowm_{}_max_action_error", p.name())] = json!(error);
+    }
+    // what priming costs in action: against the same precision unprimed, and 8-bit primed
+    // against f32 unprimed
+    for (p, q, key) in [
+        (
+            InferencePrecision::F32,
+            InferencePrecision::F32,
+            "locowm_primed_max_action_error",
+        ),
+        (
+            InferencePrecision::Int8,
+            InferencePrecision::Int8,
+            "locowm_int8_primed_vs_int8_max_action_error",
+        ),
+        (
+            InferencePrecision::F32,
+            InferencePrecision::Int8,
+            "locowm_int8_primed_max_action_error",
+        ),
+    ] {
+        let error = max_action_difference(&mut locowm(p)?, &mut locowm_with(q, true)?, &frames);
+        if !as_json {
+            eprintln!(
+                "{:>46}: max |a − a_{} unprimed| {error:.2e} (raw action units)",
+                format!("LocoWM {} weights, primed", q.name()),
+                p.name()
+            );
+        }
+        out[key] = json!(error);
     }
     if let Some(py) = torch {
         let peer = torch_deploy_peer(py, &actor, &wm, &adapter, &frames)?;

@@ -75,6 +75,8 @@ pub fn run(
         if robot.write(&out) {
             runtime.reset();
             report.episodes += 1;
+        } else {
+            runtime.prepare_next();
         }
         report.ticks += 1;
     }
@@ -97,13 +99,16 @@ pub fn record_frames(runtime: &mut Runtime, robot: &mut dyn RobotIo, ticks: usiz
 }
 
 /// The largest |difference| between two runtimes' raw actions over the same frames (both reset
-/// first): e.g. half against f32 weights.
+/// first, each prepared between ticks as in the loop): e.g. half against f32 weights, or a
+/// primed runtime against an unprimed one.
 pub fn max_action_difference(a: &mut Runtime, b: &mut Runtime, frames: &[SensorFrame]) -> f32 {
     a.reset();
     b.reset();
     let mut worst = 0.0f32;
     for f in frames {
         let (x, y) = (a.tick(Some(f)), b.tick(Some(f)));
+        a.prepare_next();
+        b.prepare_next();
         for (p, q) in x.action.iter().zip(&y.action) {
             worst = worst.max((p - q).abs());
         }
@@ -111,41 +116,53 @@ pub fn max_action_difference(a: &mut Runtime, b: &mut Runtime, frames: &[SensorF
     worst
 }
 
-/// One tick's latency percentiles, µs.
+/// One tick's latency percentiles, µs: the tick (frame in → targets out, what the robot
+/// waits for) and the whole control period's compute (the tick and [`Runtime::prepare_next`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickLatency {
-    /// Median.
+    /// Median tick.
     pub p50_us: f64,
-    /// 99th percentile.
+    /// 99th percentile tick.
     pub p99_us: f64,
     /// Slowest tick.
     pub max_us: f64,
+    /// Median of tick + `prepare_next`.
+    pub period_p50_us: f64,
+    /// 99th percentile of tick + `prepare_next`.
+    pub period_p99_us: f64,
 }
 
-/// Times `runtime.tick` on each frame (after 20 warm-up ticks and a reset), batch 1 on the
-/// calling thread; `None` when `frames` is empty.
+/// Times `runtime.tick`, and the `prepare_next` after it, on each frame (after 20 warm-up
+/// ticks and a reset), batch 1 on the calling thread; `None` when `frames` is empty.
 pub fn tick_latency(runtime: &mut Runtime, frames: &[SensorFrame]) -> Option<TickLatency> {
     if frames.is_empty() {
         return None;
     }
     for f in frames.iter().take(20) {
         runtime.tick(Some(f));
+        runtime.prepare_next();
     }
     runtime.reset();
-    let mut t: Vec<f64> = frames
+    let (mut tick, mut period): (Vec<f64>, Vec<f64>) = frames
         .iter()
         .map(|f| {
             let t0 = std::time::Instant::now();
             std::hint::black_box(runtime.tick(Some(f)));
-            t0.elapsed().as_secs_f64() * 1e6
+            let t1 = std::time::Instant::now();
+            runtime.prepare_next();
+            let t2 = std::time::Instant::now();
+            ((t1 - t0).as_secs_f64() * 1e6, (t2 - t0).as_secs_f64() * 1e6)
         })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    let at = |q: f64| t[((t.len() - 1) as f64 * q).round() as usize];
+        .unzip();
+    tick.sort_by(f64::total_cmp);
+    period.sort_by(f64::total_cmp);
+    let at = |t: &[f64], q: f64| t[((t.len() - 1) as f64 * q).round() as usize];
     Some(TickLatency {
-        p50_us: at(0.5),
-        p99_us: at(0.99),
-        max_us: t[t.len() - 1],
+        p50_us: at(&tick, 0.5),
+        p99_us: at(&tick, 0.99),
+        max_us: tick[tick.len() - 1],
+        period_p50_us: at(&period, 0.5),
+        period_p99_us: at(&period, 0.99),
     })
 }
 

@@ -112,6 +112,13 @@ impl ObsBuilder {
         self.obs.as_slice()
     }
 
+    /// The next observation as far as it is known before its frame (`PolicyObs::next_known`:
+    /// the histories shifted, the last action set), or `None` when the next push starts an
+    /// episode (every history frame becomes the frame, so nothing is known).
+    pub fn next_known(&self) -> Option<locowm_spec::obs::PolicyObs> {
+        self.started.then(|| self.obs.next_known(&self.last_action))
+    }
+
     /// Pushes one frame and returns the observation. Allocation-free.
     pub fn push(&mut self, s: &SensorFrame) -> &[f32] {
         let r = locowm_spec::obs::Readings {

@@ -41,6 +41,13 @@ pub struct RuntimeConfig {
     /// The weights the networks read each tick: f32 (what training wrote, the default) or
     /// IEEE half (half the memory traffic; see docs/results.md for the action error it costs).
     pub precision: InferencePrecision,
+    /// Precompute between ticks ([`Runtime::prepare_next`]) the part of the next tick that
+    /// reads only what is known before its frame — the older history frames and the last
+    /// action, 221 of the 262 observation values — so the tick itself computes only the part
+    /// that depends on the new frame (the first layers split in two; `Controller::enable_priming`).
+    /// The action is the unsplit one up to the rounding of the split sums. Off by default
+    /// (bit for bit what the tables evaluated); controllers that do not split (WM-QP) ignore it.
+    pub prime: bool,
 }
 
 impl Default for RuntimeConfig {
@@ -51,6 +58,7 @@ impl Default for RuntimeConfig {
             stale_ticks: 3,
             command_range: COMMAND_RANGE_LOCOMOTION,
             precision: InferencePrecision::F32,
+            prime: false,
         }
     }
 }
@@ -96,6 +104,8 @@ pub struct Runtime {
     acted: bool,
     /// Whether the last tick built an observation.
     observed: bool,
+    /// Whether the controller splits its steps ([`RuntimeConfig::prime`]).
+    priming: bool,
 }
 
 impl std::fmt::Debug for Runtime {
@@ -128,7 +138,7 @@ impl Runtime {
     ///
     /// # Panics
     /// If the controller is not 262 → 16 wide.
-    pub fn new(controller: Box<dyn Controller + Send>, label: String, cfg: RuntimeConfig) -> Self {
+    pub fn new(mut controller: Box<dyn Controller + Send>, label: String, cfg: RuntimeConfig) -> Self {
         assert_eq!(
             (controller.obs_dim(), controller.action_dim()),
             (POLICY_OBS, ACTIONS),
@@ -138,7 +148,9 @@ impl Runtime {
             lowpass_alpha(LEG_FILTER_HZ, cfg.control_dt),
             lowpass_alpha(WHEEL_FILTER_HZ, cfg.control_dt),
         );
+        let priming = cfg.prime && controller.enable_priming(&locowm_spec::obs::late_entries());
         Self {
+            priming,
             controller,
             label,
             cfg,
@@ -157,6 +169,31 @@ impl Runtime {
     /// The method's label.
     pub fn label(&self) -> &str {
         &self.label
+    }
+
+    /// The controller's event counters (`Controller::counters`: WM-QP's solver outcomes, a
+    /// primed controller's `prime_misses`).
+    pub fn counters(&self) -> Vec<(&'static str, u64)> {
+        self.controller.counters()
+    }
+
+    /// Whether ticks run primed ([`RuntimeConfig::prime`] and a controller that splits).
+    pub fn priming(&self) -> bool {
+        self.priming
+    }
+
+    /// Between ticks, after the output is sent: with [`RuntimeConfig::prime`], precomputes
+    /// the next tick's part that reads only what is already known (nothing after a held tick
+    /// or a reset, when the next frame starts over). Without it, does nothing. A tick that
+    /// follows no `prepare_next`, or whose known values differ from the prepared ones,
+    /// computes everything itself: skipping this call costs time, never correctness.
+    pub fn prepare_next(&mut self) {
+        if !(self.priming && self.observed && !self.faulted) {
+            return;
+        }
+        if let Some(next) = self.obs.next_known() {
+            self.controller.prime(next.as_slice());
+        }
     }
 
     /// Starts a new episode: histories, filters, the last action and any state the controller
@@ -237,7 +274,11 @@ impl Runtime {
         let obs = self.obs.push(&frame);
         self.observed = true;
         let mut a = [0.0f32; ACTIONS];
-        self.controller.act(obs, 1, &mut a);
+        if self.priming {
+            self.controller.act_primed(obs, &mut a);
+        } else {
+            self.controller.act(obs, 1, &mut a);
+        }
         self.acted = true;
         if !a.iter().all(|v| v.is_finite()) {
             return self.hold(Fault::NonFiniteAction);

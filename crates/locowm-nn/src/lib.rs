@@ -24,6 +24,7 @@ mod matvec;
 mod mlp;
 mod normalizer;
 mod par;
+mod split;
 
 pub use activation::{elu, exp_fast};
 pub use adam::{Adam, clip_grad_norm, grad_norm};
@@ -34,6 +35,7 @@ pub use matvec::{f16_bits, f16_to_f32};
 pub use mlp::{InferencePrecision, JacobianWorkspace, Mlp, MlpConfig, MlpWorkspace};
 pub use normalizer::EmpiricalNormalizer;
 pub use par::Parallelism;
+pub use split::FirstLayerSplit;
 
 /// The seeded RNG used across locowm (PCG-64 MCG: fast, small state, reproducible).
 pub type Rng = rand_pcg::Pcg64Mcg;

@@ -119,7 +119,7 @@ impl InferencePrecision {
 pub struct MlpWorkspace {
     capacity: usize,
     /// Output of each layer (post-activation for hidden layers), `capacity × width`.
-    acts: Vec<Vec<f32>>,
+    pub(crate) acts: Vec<Vec<f32>>,
     grad_a: Vec<f32>,
     grad_b: Vec<f32>,
     ones: Vec<f32>,
@@ -728,9 +728,19 @@ impl Mlp {
     /// If `x.len() != input` or the workspace was built for another network.
     pub fn forward_one<'w>(&self, x: &[f32], ws: &'w mut MlpWorkspace) -> &'w [f32] {
         assert_eq!(x.len(), self.input_dim(), "forward_one: input shape");
+        self.forward_one_layers(0, x, ws)
+    }
+
+    /// [`Mlp::forward_one`] from layer `first` on, its input the previous layer's output
+    /// already in `ws` (for the split pass, `split.rs`).
+    pub(crate) fn forward_one_from<'w>(&self, first: usize, ws: &'w mut MlpWorkspace) -> &'w [f32] {
+        self.forward_one_layers(first, &[], ws)
+    }
+
+    fn forward_one_layers<'w>(&self, first: usize, x: &[f32], ws: &'w mut MlpWorkspace) -> &'w [f32] {
         assert!(ws.capacity >= 1);
         let last = self.num_layers() - 1;
-        for l in 0..=last {
+        for l in first..=last {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
             let (w, b) = self.layer(l);
             let (before, after) = ws.acts.split_at_mut(l);

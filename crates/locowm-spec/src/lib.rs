@@ -147,6 +147,33 @@ pub mod obs {
         std::array::from_fn(|k| if k < 12 { q[k] - q0[k] } else { 0.0 })
     }
 
+    /// Each history term's offset and width per frame, in layout order.
+    const TERMS: [(usize, usize); 5] = [
+        (COMMAND, 3),
+        (ANG_VEL, 3),
+        (GRAVITY, 3),
+        (JOINT_POS, ACTIONS),
+        (JOINT_VEL, ACTIONS),
+    ];
+
+    /// How many entries each push writes from its frame (the newest frame of every history).
+    pub const LATE_ENTRIES: usize = 3 + 3 + 3 + ACTIONS + ACTIONS;
+
+    /// The observation entries that arrive with a tick's frame — each history's newest frame —
+    /// ascending. Every other entry is known a tick earlier ([`PolicyObs::next_known`]): the
+    /// older frames, shifted, and the last action.
+    pub fn late_entries() -> [usize; LATE_ENTRIES] {
+        let mut out = [0usize; LATE_ENTRIES];
+        let mut n = 0;
+        for (at, dim) in TERMS {
+            for k in 0..dim {
+                out[n] = frame(at, dim, HISTORY - 1) + k;
+                n += 1;
+            }
+        }
+        out
+    }
+
     /// The policy observation kept in its layout: each term's [`HISTORY`] frames (oldest
     /// first) and the last action. The one definition of how readings become the observation,
     /// used by the simulator and by deployment.
@@ -205,6 +232,21 @@ pub mod obs {
             for k in 0..ACTIONS {
                 self.data[LAST_ACTION + k] = sanitize(r.last_action[k], LAST_ACTION_CLIP);
             }
+        }
+
+        /// The next observation as far as it is known before its frame arrives: every
+        /// history shifted by one frame (the newest frame's entries, [`late_entries`], left as
+        /// they are: the next push overwrites them) and the last action `last_action`. Equal
+        /// to the next [`PolicyObs::push`] (not fresh, without noise) at every other entry.
+        pub fn next_known(&self, last_action: &[f32; ACTIONS]) -> Self {
+            let mut next = self.clone();
+            for (at, dim) in TERMS {
+                next.data[at..at + dim * HISTORY].copy_within(dim.., 0);
+            }
+            for k in 0..ACTIONS {
+                next.data[LAST_ACTION + k] = sanitize(last_action[k], LAST_ACTION_CLIP);
+            }
+            next
         }
 
         fn push_term(&mut self, at: usize, frame: &[f32], fresh: bool) {
@@ -342,6 +384,35 @@ mod tests {
             (18, 36, 54, 150)
         );
         assert_eq!(obs::frame(obs::COMMAND, 3, HISTORY - 1), 15, "the newest command");
+    }
+
+    /// `next_known` is the next push at every entry but the late ones, whatever the frame.
+    #[test]
+    fn the_next_observation_is_known_but_for_the_newest_frame() {
+        use obs::{PolicyObs, Readings, late_entries};
+        let late = late_entries();
+        assert_eq!(late.len(), 41);
+        assert_eq!((late[0], late[3], late[9], late[25]), (15, 33, 150 - 96 + 80, 230));
+        let reading = |t: f32| Readings {
+            command: [t, 0.1 * t, -t],
+            ang_vel: [t.sin(), t.cos(), 0.3],
+            gravity: [0.1 * t, 0.0, -1.0],
+            joint_pos_rel: std::array::from_fn(|k| (k as f32 + t).sin()),
+            joint_vel: std::array::from_fn(|k| (k as f32 * t).cos() * 20.0),
+            last_action: std::array::from_fn(|k| k as f32 * 0.1 - t),
+        };
+        let mut o = PolicyObs::default();
+        o.push(&reading(0.0), true, None);
+        for t in 1..9 {
+            let next_action = reading(t as f32).last_action;
+            let known = o.next_known(&next_action);
+            o.push(&reading(t as f32), false, None);
+            for i in 0..POLICY_OBS {
+                if !late.contains(&i) {
+                    assert_eq!(known.as_slice()[i].to_bits(), o.as_slice()[i].to_bits(), "entry {i}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -22,7 +22,7 @@ pub use train::{RolloutTargets, WorldModelTrainer, r_squared, r_squared_pooled, 
 
 use std::path::Path;
 
-use locowm_nn::{EmpiricalNormalizer, Mlp, MlpWorkspace, NnError};
+use locowm_nn::{EmpiricalNormalizer, FirstLayerSplit, Mlp, MlpWorkspace, NnError};
 
 /// Values per forecast step: angular velocity (3), acceleration (3), projected gravity (3).
 pub const SUBSTATE_DIM: usize = 9;
@@ -38,6 +38,22 @@ pub trait SubstatePredictor {
     /// Writes `batch × H × 9` forecasts (row-major, step-major within a row) for the rows
     /// of `obs` (`batch × obs_dim`) and `base_action` (`batch × action_dim`).
     fn predict(&mut self, obs: &[f32], base_action: &[f32], batch: usize, out: &mut [f32]);
+    /// Splits the batch-1 pass by when its inputs are known (deployment's latency path, see
+    /// `locowm_nn::FirstLayerSplit`): `late_obs` lists the observation entries that arrive
+    /// with a step (the base action always does). Returns whether the predictor splits: false
+    /// by default, or for an entry outside the observation; then [`SubstatePredictor::prime`]
+    /// does nothing and [`SubstatePredictor::predict_primed`] is `predict` on one row.
+    fn enable_priming(&mut self, _late_obs: &[usize]) -> bool {
+        false
+    }
+    /// Precomputes what the next [`SubstatePredictor::predict_primed`] reads from the known
+    /// entries of `next_obs` (its late entries are ignored).
+    fn prime(&mut self, _next_obs: &[f32]) {}
+    /// One row's forecast, reusing the primed part when the observation's known entries are
+    /// the primed ones (else computing it whole).
+    fn predict_primed(&mut self, obs: &[f32], base_action: &[f32], out: &mut [f32]) {
+        self.predict(obs, base_action, 1, out);
+    }
 }
 
 /// The MLP world model `(obs ‖ action) → H·9`. Saved as an `Mlp` file (loadable into
@@ -60,6 +76,8 @@ pub struct WorldModel {
     ws: MlpWorkspace,
     jac_ws: Option<locowm_nn::JacobianWorkspace>,
     jac_rows_ws: Option<(usize, locowm_nn::JacobianWorkspace)>,
+    /// The first layer split for primed batch-1 passes ([`SubstatePredictor::enable_priming`]).
+    split: Option<FirstLayerSplit>,
 }
 
 impl WorldModel {
@@ -84,6 +102,7 @@ impl WorldModel {
             input: Vec::new(),
             jac_ws: None,
             jac_rows_ws: None,
+            split: None,
             net,
         })
     }
@@ -308,6 +327,38 @@ impl SubstatePredictor for WorldModel {
         }
         let par = locowm_nn::Parallelism::from_pool();
         out.copy_from_slice(self.net.forward(&self.input, batch, &mut self.ws, par));
+    }
+    fn enable_priming(&mut self, late_obs: &[usize]) -> bool {
+        let (od, ad) = (self.obs_dim, self.action_dim());
+        if late_obs.iter().any(|&i| i >= od) {
+            return false;
+        }
+        let late: Vec<usize> = late_obs.iter().copied().chain(od..od + ad).collect();
+        self.split = self.net.split_first_layer(&late).ok();
+        self.split.is_some()
+    }
+    fn prime(&mut self, next_obs: &[f32]) {
+        let Some(split) = self.split.as_mut() else { return };
+        let od = self.obs_dim;
+        assert_eq!(next_obs.len(), od, "world model: obs shape");
+        self.input.resize(self.net.input_dim(), 0.0);
+        self.input[..od].copy_from_slice(next_obs);
+        self.input[od..].fill(0.0);
+        if let Some(n) = &self.input_norm {
+            n.apply(&mut self.input);
+        }
+        self.net.prime_one(split, &self.input);
+    }
+    fn predict_primed(&mut self, obs: &[f32], base_action: &[f32], out: &mut [f32]) {
+        if self.split.is_none() {
+            return self.predict(obs, base_action, 1, out);
+        }
+        self.fill_input(obs, base_action, 1);
+        if let Some(n) = &self.input_norm {
+            n.apply(&mut self.input);
+        }
+        let split = self.split.as_mut().expect("checked above");
+        out.copy_from_slice(self.net.finish_one(split, &self.input, &mut self.ws));
     }
 }
 
