@@ -56,7 +56,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     }
     if prime && !rt.priming() {
         eprintln!(
-            "--prime: {} does not split its steps (WM-QP); every tick computes everything",
+            "--prime: {} does not split its steps; every tick computes everything",
             rt.label()
         );
     }
@@ -69,16 +69,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         report.ticks as f32 * 0.02,
         t0.elapsed().as_secs_f32(),
         report.episodes,
-        if report.faults.is_empty() {
-            "never held".to_string()
-        } else {
-            report
-                .faults
-                .iter()
-                .map(|(f, n)| format!("{f:?} × {n}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        },
+        report.faults,
     );
     for (name, n) in rt.counters() {
         eprintln!("{name}: {n}");

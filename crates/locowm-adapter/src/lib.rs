@@ -257,10 +257,16 @@ impl<W: SubstatePredictor> Controller for ResidualController<W> {
     fn trace(&self, row: usize) -> Option<Trace<'_>> {
         trace_row(&self.base_action, &self.forecast, &self.residual, row, self.batch)
     }
-    /// With priming enabled, `prime_misses` of the base policy and of the adapter.
+    /// With priming enabled, `prime_misses` of the base policy, the predictor (when it has a
+    /// network) and the adapter.
     fn counters(&self) -> Vec<(&'static str, u64)> {
         match (self.base.split(), self.adapter.split()) {
-            (Some(b), Some(a)) => vec![("prime_misses_base", b.misses()), ("prime_misses_adapter", a.misses())],
+            (Some(b), Some(a)) => {
+                let mut c = vec![("prime_misses_base", b.misses())];
+                c.extend(self.predictor.prime_misses().map(|m| ("prime_misses_predictor", m)));
+                c.push(("prime_misses_adapter", a.misses()));
+                c
+            }
             _ => Vec::new(),
         }
     }
@@ -270,8 +276,12 @@ impl<W: SubstatePredictor> Controller for ResidualController<W> {
         let (od, ad) = (self.obs_dim(), self.action_dim());
         let fd = self.predictor.horizon() * locowm_wm::SUBSTATE_DIM;
         let adapter_late: Vec<usize> = late.iter().copied().chain(od..od + ad + fd).collect();
-        let ok = late.iter().all(|&i| i < od)
-            && self.base.enable_priming(late)
+        // checked here, so that no part is left split when the whole cannot be
+        let mut seen = vec![false; od];
+        if !late.iter().all(|&i| i < od && !std::mem::replace(&mut seen[i], true)) {
+            return false;
+        }
+        let ok = self.base.enable_priming(late)
             && self.predictor.enable_priming(late)
             && self.adapter.enable_priming(&adapter_late);
         if ok {

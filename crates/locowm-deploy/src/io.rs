@@ -7,7 +7,9 @@
 use crate::{Fault, Recorder, Runtime, SensorFrame, TickOutput, TickParts, TickRecord};
 use locowm_spec::POLICY_OBS;
 
-/// What a robot exchanges with the runtime each tick.
+/// What a robot exchanges with the runtime each tick. The caller paces the loop (a robot's
+/// loop sleeps to the 20 ms period, as README's example does; [`run`] does not pace: the
+/// simulator runs as fast as it can).
 pub trait RobotIo {
     /// This tick's sensor frame, or `None` when no message arrived.
     fn read(&mut self) -> Option<SensorFrame>;
@@ -15,6 +17,65 @@ pub trait RobotIo {
     /// controllers, [`TickOutput::wheel_velocity`] to the wheels' velocity controllers; returns
     /// true when the robot's episode ended (the runtime starts over).
     fn write(&mut self, out: &TickOutput) -> bool;
+}
+
+/// Ticks the watchdog held, by fault.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultCounts {
+    /// [`Fault::NonFiniteInput`].
+    pub non_finite_input: usize,
+    /// [`Fault::Stale`], whatever the count.
+    pub stale: usize,
+    /// [`Fault::CommandOutOfRange`].
+    pub command_out_of_range: usize,
+    /// [`Fault::NonFiniteAction`].
+    pub non_finite_action: usize,
+    /// [`Fault::ActionOutOfRange`].
+    pub action_out_of_range: usize,
+}
+
+impl FaultCounts {
+    /// Counts one held tick.
+    pub fn add(&mut self, f: Fault) {
+        *match f {
+            Fault::NonFiniteInput => &mut self.non_finite_input,
+            Fault::Stale(_) => &mut self.stale,
+            Fault::CommandOutOfRange => &mut self.command_out_of_range,
+            Fault::NonFiniteAction => &mut self.non_finite_action,
+            Fault::ActionOutOfRange => &mut self.action_out_of_range,
+        } += 1;
+    }
+
+    /// Ticks held, whatever the fault.
+    pub fn held(&self) -> usize {
+        self.non_finite_input
+            + self.stale
+            + self.command_out_of_range
+            + self.non_finite_action
+            + self.action_out_of_range
+    }
+}
+
+impl std::fmt::Display for FaultCounts {
+    /// `never held`, or the non-zero counts (`Stale × 3, NonFiniteInput × 1`).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.held() == 0 {
+            return write!(f, "never held");
+        }
+        let parts = [
+            ("NonFiniteInput", self.non_finite_input),
+            ("Stale", self.stale),
+            ("CommandOutOfRange", self.command_out_of_range),
+            ("NonFiniteAction", self.non_finite_action),
+            ("ActionOutOfRange", self.action_out_of_range),
+        ];
+        let mut first = true;
+        for (name, n) in parts.into_iter().filter(|(_, n)| *n > 0) {
+            write!(f, "{}{name} × {n}", if first { "" } else { ", " })?;
+            first = false;
+        }
+        Ok(())
+    }
 }
 
 /// What a run of the loop did.
@@ -28,26 +89,24 @@ pub struct RunReport {
     pub outputs: Vec<TickOutput>,
     /// Episodes that ended.
     pub episodes: usize,
-    /// Ticks the watchdog held the robot, by fault (`Stale` counts are folded into one entry
-    /// per count).
-    pub faults: Vec<(Fault, usize)>,
+    /// Ticks the watchdog held the robot.
+    pub faults: FaultCounts,
 }
 
-impl RunReport {
-    /// Ticks held, whatever the fault.
-    pub fn held(&self) -> usize {
-        self.faults.iter().map(|(_, n)| n).sum()
-    }
-}
-
-/// Runs `runtime` against `robot` for `ticks` ticks, each tick into `recorder` when given.
+/// Runs `runtime` against `robot` for `ticks` ticks, each tick into `recorder` when given,
+/// keeping every tick's action and output in the report (sim in the loop and tests; the
+/// report's buffers are reserved up front, so the loop itself does not reallocate).
 pub fn run(
     runtime: &mut Runtime,
     robot: &mut dyn RobotIo,
     ticks: usize,
     mut recorder: Option<&mut Recorder>,
 ) -> RunReport {
-    let mut report = RunReport::default();
+    let mut report = RunReport {
+        actions: Vec::with_capacity(ticks),
+        outputs: Vec::with_capacity(ticks),
+        ..RunReport::default()
+    };
     for tick in 0..ticks {
         let frame = robot.read();
         let out = runtime.tick(frame.as_ref());
@@ -65,10 +124,7 @@ pub fn run(
             });
         }
         if let Some(f) = out.fault {
-            match report.faults.iter_mut().find(|(g, _)| *g == f) {
-                Some((_, n)) => *n += 1,
-                None => report.faults.push((f, 1)),
-            }
+            report.faults.add(f);
         }
         report.actions.push(out.action);
         report.outputs.push(out);
@@ -84,15 +140,18 @@ pub fn run(
 }
 
 /// The sensor frames `runtime` meets driving `robot` for `ticks` ticks (episodes restarted as
-/// they end), to replay through other runtimes: the latency benchmark's input.
+/// they end; a tick without a frame runs and adds none), to replay through other runtimes: the
+/// latency benchmark's input.
 pub fn record_frames(runtime: &mut Runtime, robot: &mut dyn RobotIo, ticks: usize) -> Vec<SensorFrame> {
     let mut frames = Vec::with_capacity(ticks);
     for _ in 0..ticks {
-        let Some(f) = robot.read() else { continue };
-        let out = runtime.tick(Some(&f));
-        frames.push(f);
+        let f = robot.read();
+        let out = runtime.tick(f.as_ref());
+        frames.extend(f);
         if robot.write(&out) {
             runtime.reset();
+        } else {
+            runtime.prepare_next();
         }
     }
     frames
@@ -223,11 +282,10 @@ mod tests {
         let report = run(&mut rt, &mut robot, 40, None);
         assert_eq!((report.ticks, report.episodes), (40, 1));
         // 6 missing frames: 3 reuse the last, 3 are held
-        assert_eq!(
-            report.faults,
-            vec![(Fault::Stale(4), 1), (Fault::Stale(5), 1), (Fault::Stale(6), 1)]
-        );
-        assert_eq!(report.held(), 3);
+        assert_eq!((report.faults.stale, report.faults.held()), (3, 3));
+        assert_eq!(report.faults.to_string(), "Stale × 3");
+        let held: Vec<_> = report.outputs.iter().filter_map(|o| o.fault).collect();
+        assert_eq!(held, [Fault::Stale(4), Fault::Stale(5), Fault::Stale(6)]);
         assert_eq!(robot.sent, report.outputs, "the robot got every output");
         assert!(
             report.outputs[..13]

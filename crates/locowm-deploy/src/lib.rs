@@ -19,7 +19,7 @@ use locowm_nn::{Mlp, MlpWorkspace, NnError};
 pub mod io;
 pub mod recorder;
 pub mod runtime;
-pub use io::{RobotIo, RunReport};
+pub use io::{FaultCounts, RobotIo, RunReport};
 pub use recorder::{Recorder, TickParts, TickRecord};
 pub use runtime::{Fault, Runtime, RuntimeConfig, TickOutput};
 

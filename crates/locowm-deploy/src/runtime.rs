@@ -19,13 +19,17 @@ pub enum Fault {
     /// A sensor value or the command is NaN or infinite.
     NonFiniteInput,
     /// No new valid sensor frame for more than [`RuntimeConfig::stale_ticks`] ticks, or none
-    /// since the watchdog last held (the ticks since the last valid frame; a rejected frame
-    /// counts as a missing one).
+    /// since the watchdog last held (the ticks since the last valid frame or the last reset;
+    /// a rejected frame counts as a missing one).
     Stale(u32),
     /// The command is outside [`RuntimeConfig::command_range`].
     CommandOutOfRange,
     /// The controller produced a non-finite action.
     NonFiniteAction,
+    /// The controller produced an action beyond [`RuntimeConfig::action_limit`] (finite, but
+    /// larger than any the policy observed as its last action: it would pin the action filter
+    /// at a joint limit for many ticks).
+    ActionOutOfRange,
 }
 
 /// The runtime's limits.
@@ -38,9 +42,12 @@ pub struct RuntimeConfig {
     pub stale_ticks: u32,
     /// Accepted commands `[min, max]` per axis.
     pub command_range: [[f32; 2]; 3],
-    /// The weights the networks read each tick: f32 (what training wrote, the default) or
-    /// IEEE half (half the memory traffic; see docs/results.md for the action error it costs).
+    /// The weights the networks read each tick: f32 (what training wrote, the default), IEEE
+    /// half or 8-bit (less memory traffic; see docs/results.md for the action error they cost).
     pub precision: InferencePrecision,
+    /// The largest |raw action| accepted; beyond it the tick is held
+    /// ([`Fault::ActionOutOfRange`]). Default: the observation's clip of the last action, ±100.
+    pub action_limit: f32,
     /// Precompute between ticks ([`Runtime::prepare_next`]) the part of the next tick that
     /// reads only what is known before its frame — the older history frames and the last
     /// action, 221 of the 262 observation values — so the tick itself computes only the part
@@ -58,6 +65,7 @@ impl Default for RuntimeConfig {
             stale_ticks: 3,
             command_range: COMMAND_RANGE_LOCOMOTION,
             precision: InferencePrecision::F32,
+            action_limit: locowm_spec::obs::LAST_ACTION_CLIP,
             prime: false,
         }
     }
@@ -211,7 +219,8 @@ impl Runtime {
     }
 
     /// The last tick's base action, forecast and correction when the controller has parts
-    /// (React, Recon, LocoWM, WM-QP) and acted that tick (not when the watchdog held it).
+    /// (React, Recon, LocoWM, WM-QP) and acted that tick: not when the watchdog held it on
+    /// the input, but on an action fault, to show which part went wrong.
     pub fn trace(&self) -> Option<Trace<'_>> {
         if self.acted { self.controller.trace(0) } else { None }
     }
@@ -282,6 +291,9 @@ impl Runtime {
         self.acted = true;
         if !a.iter().all(|v| v.is_finite()) {
             return self.hold(Fault::NonFiniteAction);
+        }
+        if a.iter().any(|v| v.abs() > self.cfg.action_limit) {
+            return self.hold(Fault::ActionOutOfRange);
         }
         self.obs.set_last_action(&a);
         self.action = a;
@@ -363,8 +375,10 @@ mod tests {
         assert!(matches!(r.tick(None).fault, Some(Fault::Stale(_))));
         let out = r.tick(Some(&frame()));
         assert_eq!(out.fault, None, "recovers on valid input");
-        // … as at an episode's start: the fresh runtime's first tick, bit for bit
-        assert_eq!(out, make().tick(Some(&frame())));
+        // … as at an episode's start: the fresh runtime's first tick and observation, bit for bit
+        let mut fresh = make();
+        assert_eq!(out, fresh.tick(Some(&frame())));
+        assert_eq!(r.observation(), fresh.observation(), "histories restarted");
     }
 
     #[test]
@@ -414,7 +428,9 @@ mod tests {
         assert_eq!(r.tick(None).fault, Some(Fault::Stale(5)));
         let out = r.tick(Some(&frame()));
         assert_eq!(out.fault, None, "recovers on valid input");
-        assert_eq!(out, runtime(0.4).tick(Some(&frame())), "as at an episode's start");
+        let mut fresh = runtime(0.4);
+        assert_eq!(out, fresh.tick(Some(&frame())), "as at an episode's start");
+        assert_eq!(r.observation(), fresh.observation(), "histories restarted");
     }
 
     /// A rejected frame is no frame: after a run of them a missing frame does not "recover"
@@ -466,11 +482,24 @@ mod tests {
         );
         bad.store(false, std::sync::atomic::Ordering::Relaxed);
         let out = r.tick(Some(&frame()));
-        assert_eq!(
-            out,
-            runtime(0.4).tick(Some(&frame())),
-            "recovers as at an episode's start"
-        );
+        let mut fresh = runtime(0.4);
+        assert_eq!(out, fresh.tick(Some(&frame())), "recovers as at an episode's start");
+        assert_eq!(r.observation(), fresh.observation(), "histories restarted");
+    }
+
+    /// A finite but huge action is held and does not reach (or poison) the action filter.
+    #[test]
+    fn an_out_of_range_action_holds() {
+        for huge in [100.5f32, -1e30, f32::MAX] {
+            let mut r = Runtime::new(Box::new(Fixed(huge)), "huge".into(), RuntimeConfig::default());
+            assert_eq!(
+                r.tick(Some(&frame())),
+                TickOutput::safe(Fault::ActionOutOfRange),
+                "{huge}"
+            );
+        }
+        let mut edge = Runtime::new(Box::new(Fixed(100.0)), "edge".into(), RuntimeConfig::default());
+        assert_eq!(edge.tick(Some(&frame())).fault, None, "the limit itself is accepted");
     }
 
     /// Counts resets.
@@ -580,7 +609,7 @@ mod tests {
                     out.wheel_velocity.iter().all(|w| w.abs() <= WHEEL_SPEED_LIMIT),
                     "{out:?}"
                 );
-                assert!(out.action.iter().all(|a| a.is_finite()), "{out:?}");
+                assert!(out.action.iter().all(|a| a.abs() <= 100.0), "{out:?}");
                 if let Some(fault) = out.fault {
                     held += 1;
                     assert_eq!(out, TickOutput::safe(fault));

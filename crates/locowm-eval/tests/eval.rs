@@ -553,7 +553,7 @@ fn issue_20_deploy_sim_acts_as_the_eval_controller() {
         locowm_deploy::RuntimeConfig::default(),
     );
     let report = run(&mut rt, &mut SimRobot::new(env), ticks, None);
-    assert_eq!(report.faults, vec![]);
+    assert_eq!(report.faults.held(), 0);
     assert!(report.episodes >= 2, "3 s episodes: {} ended", report.episodes);
     for (t, (x, y)) in direct.iter().zip(&report.actions).enumerate() {
         assert!(
@@ -592,7 +592,7 @@ fn issue_20_deploy_sim_acts_as_the_eval_controller_with_the_committed_locowm() {
     let mut rt = locowm_deploy::Runtime::load(&dir, locowm_deploy::RuntimeConfig::default()).unwrap();
     assert_eq!(rt.label(), "LocoWM");
     let report = run(&mut rt, &mut SimRobot::new(sc.env(model)), ticks, None);
-    assert_eq!(report.faults, vec![]);
+    assert_eq!(report.faults.held(), 0);
     let mut path = locowm_spec::ActionPath::default();
     let alpha = (
         locowm_spec::lowpass_alpha(locowm_spec::LEG_FILTER_HZ, 0.02),

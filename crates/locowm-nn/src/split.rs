@@ -74,7 +74,10 @@ impl FirstLayerSplit {
 
 impl Mlp {
     /// Splits the first layer's columns into `late` inputs (any order, no repeats) and the
-    /// others, in the network's current inference precision (set it first).
+    /// others, in the network's current inference precision (set it first). The split holds a
+    /// copy of the first layer as it is now: rebuild it after changing the weights (a frozen
+    /// network's never change; [`Mlp::prime_one`] checks the shape and precision, not the
+    /// values).
     pub fn split_first_layer(&self, late: &[usize]) -> Result<FirstLayerSplit, NnError> {
         let n = self.input_dim();
         let mut is_late = vec![false; n];

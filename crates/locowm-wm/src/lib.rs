@@ -54,6 +54,11 @@ pub trait SubstatePredictor {
     fn predict_primed(&mut self, obs: &[f32], base_action: &[f32], out: &mut [f32]) {
         self.predict(obs, base_action, 1, out);
     }
+    /// With priming enabled, the primed predictions that computed their first layer whole
+    /// (`locowm_nn::FirstLayerSplit::misses`); `None` when the predictor has no split.
+    fn prime_misses(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// The MLP world model `(obs ‖ action) → H·9`. Saved as an `Mlp` file (loadable into
@@ -348,6 +353,9 @@ impl SubstatePredictor for WorldModel {
             n.apply(&mut self.input);
         }
         self.net.prime_one(split, &self.input);
+    }
+    fn prime_misses(&self) -> Option<u64> {
+        self.split.as_ref().map(FirstLayerSplit::misses)
     }
     fn predict_primed(&mut self, obs: &[f32], base_action: &[f32], out: &mut [f32]) {
         if self.split.is_none() {
