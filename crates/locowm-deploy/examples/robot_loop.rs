@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use locowm_deploy::{Recorder, RobotIo, Runtime, RuntimeConfig, SensorFrame, TickOutput, TickParts, TickRecord};
+use locowm_deploy::{Recorder, RobotIo, Runtime, RuntimeConfig, SensorFrame, TickOutput};
 
 /// Stand-in for the robot's drivers.
 struct Go2w;
@@ -45,17 +45,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             eprintln!("tick {tick}: watchdog {fault:?}");
         }
         robot.write(&out);
-        let mut observation = [0.0f32; locowm_spec::POLICY_OBS];
-        observation.copy_from_slice(runtime.observation());
-        recorder.record(TickRecord {
-            tick,
-            frame,
-            fresh: frame.is_some(),
-            observed: runtime.observed(),
-            observation,
-            out,
-            parts: runtime.trace().as_ref().and_then(TickParts::from_trace),
-        });
+        // the flight record: inputs, observation, the controller's parts, output, watchdog
+        recorder.record(runtime.record(tick, frame, out));
         next += period;
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
     }

@@ -4,8 +4,7 @@
 //! [`record_frames`], and the replay helpers the latency benchmark uses ([`tick_latency`],
 //! [`max_action_difference`]).
 
-use crate::{Fault, Recorder, Runtime, SensorFrame, TickOutput, TickParts, TickRecord};
-use locowm_spec::POLICY_OBS;
+use crate::{Fault, Recorder, Runtime, SensorFrame, TickOutput};
 
 /// What a robot exchanges with the runtime each tick. The caller paces the loop (a robot's
 /// loop sleeps to the 20 ms period, as README's example does; [`run`] does not pace: the
@@ -111,17 +110,7 @@ pub fn run(
         let frame = robot.read();
         let out = runtime.tick(frame.as_ref());
         if let Some(r) = recorder.as_deref_mut() {
-            let mut observation = [0.0f32; POLICY_OBS];
-            observation.copy_from_slice(runtime.observation());
-            r.record(TickRecord {
-                tick: tick as u64,
-                frame,
-                fresh: frame.is_some(),
-                observed: runtime.observed(),
-                observation,
-                out,
-                parts: runtime.trace().as_ref().and_then(TickParts::from_trace),
-            });
+            r.record(runtime.record(tick as u64, frame, out));
         }
         if let Some(f) = out.fault {
             report.faults.add(f);
@@ -230,7 +219,7 @@ mod tests {
     use super::*;
     use crate::RuntimeConfig;
     use locowm_adapter::Controller;
-    use locowm_spec::{ACTIONS, DEFAULT_POSE};
+    use locowm_spec::{ACTIONS, DEFAULT_POSE, POLICY_OBS};
 
     /// Returns the newest command's vx as every action.
     struct Echo;

@@ -235,6 +235,23 @@ impl Runtime {
         self.observed
     }
 
+    /// The flight record of the tick just run: `frame` (what arrived, if anything) and `out`
+    /// (what the tick returned) with this runtime's observation and the controller's parts.
+    /// Allocation-free.
+    pub fn record(&self, tick: u64, frame: Option<SensorFrame>, out: TickOutput) -> crate::TickRecord {
+        let mut observation = [0.0f32; POLICY_OBS];
+        observation.copy_from_slice(self.observation());
+        crate::TickRecord {
+            tick,
+            frame,
+            fresh: frame.is_some(),
+            observed: self.observed,
+            observation,
+            out,
+            parts: self.trace().as_ref().and_then(crate::TickParts::from_trace),
+        }
+    }
+
     /// One control tick: `frame` is this tick's sensor message, `None` when none arrived.
     pub fn tick(&mut self, frame: Option<&SensorFrame>) -> TickOutput {
         let rejected = match frame {

@@ -6,7 +6,7 @@
 mod common;
 
 use locowm_adapter::ResidualController;
-use locowm_deploy::{Recorder, Runtime, RuntimeConfig, SensorFrame, TickParts, TickRecord};
+use locowm_deploy::{Recorder, Runtime, RuntimeConfig, SensorFrame};
 use locowm_nn::{InferencePrecision, Mlp, MlpConfig, Rng, SeedableRng};
 use locowm_spec::{ACTIONS, DEFAULT_POSE, FORECAST, POLICY_OBS};
 use locowm_wm::WorldModel;
@@ -59,17 +59,7 @@ fn ticks_allocate_nothing(precision: InferencePrecision) {
             let f = script(t);
             let out = rt.tick(f.as_ref());
             faults += usize::from(out.fault.is_some());
-            let mut observation = [0.0f32; POLICY_OBS];
-            observation.copy_from_slice(rt.observation());
-            rec.record(TickRecord {
-                tick: t,
-                frame: f,
-                fresh: f.is_some(),
-                observed: rt.observed(),
-                observation,
-                out,
-                parts: rt.trace().as_ref().and_then(TickParts::from_trace),
-            });
+            rec.record(rt.record(t, f, out));
         }
         faults
     };
