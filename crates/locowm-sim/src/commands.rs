@@ -14,7 +14,9 @@ pub struct CommandSampler {
     pub curriculum: [bool; 3],
     /// Curriculum level per axis, in `[0.1, 1]`.
     pub level: [f32; 3],
-    /// Level at the previous sample (for bucket sampling after a promotion).
+    /// Level before the last curriculum update: while `level > prev_level` on an axis, every
+    /// resample until the next update (the rest of the episode) draws from the 15 / 70 / 15 %
+    /// bins around the old range (reference §8.1).
     pub prev_level: [f32; 3],
     /// EMA of the per-second tracking reward per axis.
     pub ema: [f32; 3],
@@ -84,7 +86,6 @@ impl CommandSampler {
             }
             c
         };
-        self.prev_level = self.level;
         out
     }
 
@@ -111,7 +112,9 @@ impl CommandSampler {
 
     /// End-of-episode curriculum update from each axis's episode tracking sum (already
     /// × weight × dt) over an episode of `episode_s` seconds, with the axes' weights.
+    /// The levels before the update become [`Self::prev_level`].
     pub fn update_curriculum(&mut self, episode_sums: [f32; 3], weights: [f32; 3], episode_s: f32) {
+        self.prev_level = self.level;
         for a in 0..3 {
             if !self.curriculum[a] || weights[a] <= 0.0 {
                 continue;
@@ -222,6 +225,54 @@ mod tests {
         s.update_curriculum([0.0; 3], [1.0, 0.75, 0.75], 20.0);
         s.update_curriculum([0.0; 3], [1.0, 0.75, 0.75], 20.0);
         assert_eq!(s.level, [0.1; 3], "demoted, floored at 0.1");
+    }
+
+    #[test]
+    fn after_a_promotion_every_resample_of_the_episode_uses_the_bins() {
+        let mut s = CommandSampler::for_task(Task::Locomotion);
+        s.curriculum = [true, false, false];
+        s.ranges = [[-1.0, 1.0], [0.0, 0.0], [0.0, 0.0]];
+        s.ema = [1.0; 3];
+        // ema 0.5 + 0.5 = 1.0 > 0.8: x promoted 0.1 → 0.2
+        s.update_curriculum([20.0, 0.0, 0.0], [1.0, 0.75, 0.75], 20.0);
+        assert!((s.level[0] - 0.2).abs() < 1e-6 && (s.prev_level[0] - 0.1).abs() < 1e-6);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        // Curriculum draws after the promotion: 15 % in [-0.2, -0.1], 70 % in [-0.1, 0.1],
+        // 15 % in [0.1, 0.2], on every resample until the next update, not the first only.
+        let (mut inner, mut outer, mut n) = (0usize, 0usize, 0usize);
+        for _ in 0..4000 {
+            let c = s.sample(&mut rng)[0];
+            if c == 0.0 || c.abs() == 1.0 {
+                continue; // standing or bang-bang
+            }
+            assert!(c.abs() <= 0.2 + 1e-6, "{c}");
+            n += 1;
+            if c.abs() <= 0.1 {
+                inner += 1;
+            } else {
+                outer += 1;
+            }
+        }
+        let outer_share = outer as f64 / n as f64;
+        assert!(
+            inner > 0 && (outer_share - 0.30).abs() < 0.04,
+            "outer share {outer_share}"
+        );
+        // The next update without a change ends the bins: uniform in [-0.2, 0.2] (half outside 0.1).
+        s.ema = [0.65; 3];
+        s.update_curriculum([0.65 * 20.0, 0.0, 0.0], [1.0, 0.75, 0.75], 20.0);
+        assert_eq!(s.level[0], s.prev_level[0]);
+        let (mut outer, mut n) = (0usize, 0usize);
+        for _ in 0..4000 {
+            let c = s.sample(&mut rng)[0];
+            if c == 0.0 || c.abs() == 1.0 {
+                continue;
+            }
+            n += 1;
+            outer += usize::from(c.abs() > 0.1);
+        }
+        let outer_share = outer as f64 / n as f64;
+        assert!((outer_share - 0.5).abs() < 0.04, "outer share {outer_share}");
     }
 
     #[test]

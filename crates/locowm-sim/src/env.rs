@@ -1292,7 +1292,9 @@ impl Env {
         }
         let p = self.world.base_pose().translation;
         let dist = ((p.x - self.origin.x).powi(2) + (p.y - self.origin.y).powi(2)).sqrt();
-        let cmd = (self.sampled_command[0].powi(2) + self.sampled_command[1].powi(2)).sqrt();
+        // The active command at the episode's end (reference §8.5): zero during the first
+        // second's zero start, so a robot that falls in its first second is not demoted.
+        let cmd = (self.command[0].powi(2) + self.command[1].powi(2)).sqrt();
         if grid.column_tier.is_some() {
             return; // evaluation grids have no curriculum
         }

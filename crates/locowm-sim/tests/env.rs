@@ -577,3 +577,41 @@ fn curriculum_state_and_its_top() {
         (0..40).map(|i| e.origin(i)).collect::<Vec<_>>()
     );
 }
+
+/// The terrain curriculum's demotion reads the *active* command at the episode's end
+/// (reference §8.5): an episode that ends inside the first second's zero start (here a 0.8-s
+/// episode) demotes nobody, however fast its sampled command; one that ends after it (1.6 s)
+/// demotes the robots that stood still under a moving command. Robots stand still (zero
+/// actions), so nobody is promoted.
+#[test]
+fn terrain_demotion_reads_the_active_command() {
+    let run = |episode_s: f32, steps: usize| {
+        let mut cfg = quiet(Task::Transport, TerrainChoice::Transport);
+        cfg.episode_s = episode_s;
+        let mut e = Go2wVecEnv::new(cfg, model(), 40);
+        e.set_curriculum_top(3);
+        e.reset(3);
+        let before: Vec<f32> = (0..40).map(|i| e.origin(i)[0]).collect();
+        let zeros = vec![0.0f32; 40 * 16];
+        let mut moving = vec![false; 40];
+        for _ in 0..steps {
+            for (i, m) in moving.iter_mut().enumerate() {
+                let c = e.command(i);
+                *m |= c[0].hypot(c[1]) > 0.05;
+            }
+            e.step(&zeros);
+        }
+        let demoted = (0..40).filter(|&i| e.origin(i)[0] < before[i] - 1.0).count();
+        let promoted = (0..40).filter(|&i| e.origin(i)[0] > before[i] + 1.0).count();
+        let candidates = (0..40)
+            .filter(|&i| moving[i] && before[i] > before.iter().copied().fold(f32::INFINITY, f32::min) + 1.0)
+            .count();
+        (demoted, promoted, candidates)
+    };
+    let (d, p, _) = run(0.8, 45);
+    assert_eq!((d, p), (0, 0), "an episode inside the zero start demotes nobody");
+    let (d, p, c) = run(1.6, 85);
+    eprintln!("1.6-s episodes: {d} demoted of {c} moving-command robots above the bottom row");
+    assert_eq!(p, 0);
+    assert!(c >= 10 && d >= c / 2, "{d} demoted of {c}");
+}
