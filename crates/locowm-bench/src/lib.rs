@@ -575,6 +575,35 @@ fn percentiles(mut v: Vec<f64>) -> (f64, f64, f64) {
     (at(0.5), at(0.99), v[v.len() - 1])
 }
 
+/// How often this thread loses the CPU, measured in a timing loop: for `seconds`, consecutive
+/// `Instant::now` readings further apart than `threshold_us` count as one interruption (a timer
+/// interrupt, the hypervisor running something else, a preemption). A computation of `t` µs is
+/// hit with probability ≈ `per_second · t · 1e-6`; once that exceeds 1 %, its p99 reads the
+/// computation plus an interruption, whatever the code does. Returns (interruptions per second,
+/// their median and p99 length in µs).
+pub fn interruption_probe(seconds: f64, threshold_us: f64) -> (f64, f64, f64) {
+    let start = Instant::now();
+    let mut prev = start;
+    let mut gaps = Vec::with_capacity(1 << 16);
+    loop {
+        let now = Instant::now();
+        let gap = (now - prev).as_secs_f64() * 1e6;
+        if gap > threshold_us && gaps.len() < gaps.capacity() {
+            gaps.push(gap);
+        }
+        prev = now;
+        if (now - start).as_secs_f64() >= seconds {
+            break;
+        }
+    }
+    let per_s = gaps.len() as f64 / seconds;
+    if gaps.is_empty() {
+        return (0.0, 0.0, 0.0);
+    }
+    let (p50, p99, _) = percentiles(gaps);
+    (per_s, p50, p99)
+}
+
 /// Per-step latency, batch 1 (single-threaded paths), of the base policy, the LocoWM composition
 /// (base, world model, adapter; the adapter's weights drawn at random: the latency does not
 /// depend on them), the world model's forecast Jacobian alone, and WM-QP (base, forecast,
@@ -764,6 +793,15 @@ pub fn bench_deploy(
         ),
         ("WM-QP", Runtime::load(&wmqp_dir, RuntimeConfig::default())?),
     ];
+    // the machine's own interruptions, measured on this thread before the ticks
+    let (per_s, gap_p50, gap_p99) = interruption_probe(2.0, 2.0);
+    if !as_json {
+        eprintln!(
+            "{:>46}: {per_s:.0} interruptions/s of this thread (gaps > 2 µs in a timing loop), median {gap_p50:.1} µs, p99 {gap_p99:.1} µs; a 20-µs tick is hit {:.1} % of the time",
+            "machine",
+            per_s * 20e-6 * 100.0
+        );
+    }
     let mut rows = Vec::new();
     for (name, rt) in &mut runtimes {
         let l = tick_latency(rt, &frames).context("no frames recorded to time")?;
@@ -784,7 +822,10 @@ pub fn bench_deploy(
         }));
     }
     // what half and 8-bit weights cost in action, on the real base policy and world model
-    let mut out = json!({"bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows});
+    let mut out = json!({
+        "bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows,
+        "interruptions": {"per_second": per_s, "p50_us": gap_p50, "p99_us": gap_p99, "threshold_us": 2.0},
+    });
     for p in [InferencePrecision::F16, InferencePrecision::Int8] {
         let error = max_action_difference(&mut locowm(InferencePrecision::F32)?, &mut locowm(p)?, &frames);
         let (name, label) = (p.name(), format!("LocoWM {} weights", p.name()));
