@@ -53,7 +53,7 @@ impl CommandSampler {
     /// Draws a command: 10 % standing, 5 % bang-bang, otherwise curriculum-scaled.
     pub fn sample(&mut self, rng: &mut impl Rng) -> [f32; 3] {
         let u: f32 = rng.random();
-        let out = if u < 0.10 {
+        if u < 0.10 {
             [0.0; 3]
         } else if u < 0.15 {
             self.bang_bang(rng)
@@ -85,8 +85,7 @@ impl CommandSampler {
                 };
             }
             c
-        };
-        out
+        }
     }
 
     /// A random element of {min, 0, max}³ with some component > 0.01 (the authors' set,

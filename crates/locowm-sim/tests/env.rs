@@ -593,7 +593,7 @@ fn terrain_demotion_reads_the_active_command() {
         e.reset(3);
         let before: Vec<f32> = (0..40).map(|i| e.origin(i)[0]).collect();
         let zeros = vec![0.0f32; 40 * 16];
-        let mut moving = vec![false; 40];
+        let mut moving = [false; 40];
         for _ in 0..steps {
             for (i, m) in moving.iter_mut().enumerate() {
                 let c = e.command(i);
