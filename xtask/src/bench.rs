@@ -64,13 +64,14 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
                 .unwrap_or_else(|| "assets/checkpoints/stage1".into());
             let ticks: usize = flags.parsed("--ticks")?.unwrap_or(1000);
             let torch = flags.value("--torch")?;
+            let case = flags.value("--case")?;
             flags.finish()?;
             if ticks < 10 {
                 bail!("--ticks must be at least 10");
             }
             let profile = crate::paths::resolve(std::path::Path::new(crate::wmqp::WMQP_PROFILE))?;
             let stage1 = crate::paths::resolve(std::path::Path::new(&stage1))?;
-            bench_deploy(as_json, &stage1, &profile, ticks, torch.as_deref())
+            bench_deploy(as_json, &stage1, &profile, ticks, torch.as_deref(), case.as_deref())
         }
         other => bail!("unknown bench {other:?}: expected sim, nn, ppo, wmqp or deploy"),
     }

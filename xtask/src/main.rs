@@ -45,7 +45,7 @@ commands:
   bench wmqp [--json] [--stage1 DIR] [--steps N]
                       per-step latency of the base policy, LocoWM, the forecast Jacobian and
                       WM-QP, batch 1
-  bench deploy [--json] [--stage1 DIR] [--ticks N] [--torch PYTHON]
+  bench deploy [--json] [--stage1 DIR] [--ticks N] [--torch PYTHON] [--case NAME-PART]
                       latency of one full deploy tick (p50, p99, max), batch 1: Base, LocoWM
                       with f32 and half weights, WM-QP; with --torch, PyTorch eager on the same
                       three networks in the same run

@@ -729,13 +729,16 @@ pub fn bench_wmqp(as_json: bool, stage1: &std::path::Path, wmqp_profile: &std::p
 /// policy following speed steps on flat ground with the payload; Base, LocoWM (the real world
 /// model, an adapter of random weights: the latency does not depend on them) with f32 and with
 /// half weights, and WM-QP; with `--torch`, the same three LocoWM networks in PyTorch eager
-/// (`inference_mode`, 1 thread) on the recorded observations, in the same run.
+/// (`inference_mode`, 1 thread) on the recorded observations, in the same run. `case` keeps
+/// only the runtimes whose name contains it (for a profiler), and then skips the action-error
+/// comparisons.
 pub fn bench_deploy(
     as_json: bool,
     stage1: &std::path::Path,
     wmqp_profile: &std::path::Path,
     ticks: usize,
     torch: Option<&str>,
+    case: Option<&str>,
 ) -> Result<()> {
     use locowm_adapter::ResidualController;
     use locowm_adapter::checkpoint::{CheckpointDir, Verify};
@@ -793,6 +796,14 @@ pub fn bench_deploy(
         ),
         ("WM-QP", Runtime::load(&wmqp_dir, RuntimeConfig::default())?),
     ];
+    if let Some(c) = case {
+        runtimes.retain(|(name, _)| name.contains(c));
+        if runtimes.is_empty() {
+            bail!(
+                "--case {c:?} matches no deploy case (names contain e.g. \"Base Policy\", \"8-bit weights, primed\", \"WM-QP\")"
+            );
+        }
+    }
     // the machine's own interruptions, measured on this thread before the ticks
     let (per_s, gap_p50, gap_p99) = interruption_probe(2.0, 2.0);
     if !as_json {
@@ -823,10 +834,14 @@ pub fn bench_deploy(
     }
     // what half and 8-bit weights cost in action, on the real base policy and world model
     let mut out = json!({
+        "case_filter": case,
         "bench": "deploy", "ticks": frames.len(), "batch": 1, "cases": rows,
         "interruptions": {"per_second": per_s, "p50_us": gap_p50, "p99_us": gap_p99, "threshold_us": 2.0},
     });
     for p in [InferencePrecision::F16, InferencePrecision::Int8] {
+        if case.is_some() {
+            break;
+        }
         let error = max_action_difference(&mut locowm(InferencePrecision::F32)?, &mut locowm(p)?, &frames);
         let (name, label) = (p.name(), format!("LocoWM {} weights", p.name()));
         if !as_json {
@@ -853,6 +868,9 @@ pub fn bench_deploy(
             "locowm_int8_primed_max_action_error",
         ),
     ] {
+        if case.is_some() {
+            break;
+        }
         let error = max_action_difference(&mut locowm(p)?, &mut locowm_with(q, true)?, &frames);
         if !as_json {
             eprintln!(
