@@ -51,7 +51,7 @@ impl CommandSampler {
     }
 
     /// Draws a command: 10 % standing, 5 % bang-bang, otherwise curriculum-scaled.
-    pub fn sample(&mut self, rng: &mut impl Rng) -> [f32; 3] {
+    pub fn sample(&self, rng: &mut impl Rng) -> [f32; 3] {
         let u: f32 = rng.random();
         if u < 0.10 {
             [0.0; 3]
@@ -276,7 +276,7 @@ mod tests {
 
     #[test]
     fn samples_respect_levels_and_bang_bang_excludes_all_negative() {
-        let mut s = CommandSampler::for_task(Task::Locomotion);
+        let s = CommandSampler::for_task(Task::Locomotion);
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
         for _ in 0..2000 {
             let c = s.sample(&mut rng);
