@@ -582,10 +582,16 @@ fn percentiles(mut v: Vec<f64>) -> (f64, f64, f64) {
 /// computation plus an interruption, whatever the code does. Returns (interruptions per second,
 /// their median and p99 length in µs).
 pub fn interruption_probe(seconds: f64, threshold_us: f64) -> (f64, f64, f64) {
+    probe_with(seconds, threshold_us, || ())
+}
+
+/// [`interruption_probe`] with `between` run between consecutive readings (a no-op there).
+fn probe_with(seconds: f64, threshold_us: f64, mut between: impl FnMut()) -> (f64, f64, f64) {
     let start = Instant::now();
     let mut prev = start;
     let mut gaps = Vec::with_capacity(1 << 16);
     loop {
+        between();
         let now = Instant::now();
         let gap = (now - prev).as_secs_f64() * 1e6;
         if gap > threshold_us && gaps.len() < gaps.capacity() {
@@ -964,5 +970,30 @@ mod tests {
         // `true` prints nothing and exits
         let e = format!("{:#}", TorchPeer::start("true").err().unwrap());
         assert!(e.contains("exited early"), "{e}");
+    }
+
+    /// Every pause between readings longer than the threshold is one interruption, of at least
+    /// the pause's length: 3-ms sleeps every 100 readings over 0.2 s, against a 1-ms threshold,
+    /// read as about 0.2 s / 3 ms interruptions per 0.2 s (fewer by the loop's own time), each
+    /// ≥ 3 ms; no reading is a gap above an hour.
+    #[test]
+    fn the_interruption_probe_counts_the_pauses_above_its_threshold() {
+        let mut n = 0u64;
+        let (per_s, p50, p99) = probe_with(0.2, 1000.0, || {
+            n += 1;
+            if n % 100 == 0 {
+                std::thread::sleep(std::time::Duration::from_millis(3));
+            }
+        });
+        let sleeps = n / 100;
+        assert!(sleeps >= 20, "{sleeps} sleeps");
+        // every sleep is a gap; a rare preemption above 1 ms may add one
+        let counted = (per_s * 0.2).round() as u64;
+        assert!(
+            counted >= sleeps && counted <= sleeps + 3,
+            "{counted} gaps for {sleeps} sleeps"
+        );
+        assert!(p50 >= 3000.0 && p99 >= p50, "{p50} {p99}");
+        assert_eq!(probe_with(0.02, 3.6e9, || ()).0, 0.0);
     }
 }
