@@ -981,7 +981,7 @@ mod tests {
         let mut n = 0u64;
         let (per_s, p50, p99) = probe_with(0.2, 1000.0, || {
             n += 1;
-            if n % 100 == 0 {
+            if n.is_multiple_of(100) {
                 std::thread::sleep(std::time::Duration::from_millis(3));
             }
         });
