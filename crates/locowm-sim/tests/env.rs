@@ -603,9 +603,9 @@ fn terrain_demotion_reads_the_active_command() {
         }
         let demoted = (0..40).filter(|&i| e.origin(i)[0] < before[i] - 1.0).count();
         let promoted = (0..40).filter(|&i| e.origin(i)[0] > before[i] + 1.0).count();
-        let candidates = (0..40)
-            .filter(|&i| moving[i] && before[i] > before.iter().copied().fold(f32::INFINITY, f32::min) + 1.0)
-            .count();
+        // robots that had a moving command and a lower row to go to
+        let lowest = before.iter().copied().fold(f32::INFINITY, f32::min);
+        let candidates = (0..40).filter(|&i| moving[i] && before[i] > lowest + 1.0).count();
         (demoted, promoted, candidates)
     };
     let (d, p, _) = run(0.8, 45);
