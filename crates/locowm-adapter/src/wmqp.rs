@@ -16,7 +16,8 @@
 //! Each robot keeps its clarabel solver between steps and only its data change (clarabel
 //! reuses the problem structure; an interior-point method has no primal warm start).
 //! A QP that is infeasible, fails or runs out of its time budget, and any non-finite input,
-//! gives `δ = 0`, and is counted ([`WmQpCounters`]).
+//! gives `δ = 0`, and is counted ([`WmQpCounters`]); a non-finite observation's base action
+//! is itself NaN, so the caller sees it.
 
 use std::path::Path;
 
@@ -763,7 +764,7 @@ mod tests {
     }
 
     /// Each row's trace is the base action, the forecast and δ with a = a_b + δ bit for bit;
-    /// a row whose input was not finite has no forecast (NaN) and δ = 0.
+    /// a row whose input was not finite has no forecast (NaN), δ = 0 and a NaN action.
     #[test]
     fn trace_rows_compose_the_action() {
         use locowm_nn::{RngExt, SeedableRng};
@@ -783,10 +784,15 @@ mod tests {
                 (16, 45, 16)
             );
             for k in 0..ACTIONS {
-                assert_eq!(a[r * ACTIONS + k], t.base_action[k] + t.correction[k]);
+                assert_eq!(
+                    a[r * ACTIONS + k].to_bits(),
+                    (t.base_action[k] + t.correction[k]).to_bits()
+                );
             }
             if r == 1 {
                 assert!(t.forecast.iter().all(|v| v.is_nan()) && t.correction.iter().all(|&d| d == 0.0));
+                // the base policy does not hide the NaN either: the row's action is not finite
+                assert!(a[ACTIONS..2 * ACTIONS].iter().all(|v| v.is_nan()));
             } else {
                 fresh
                     .wm

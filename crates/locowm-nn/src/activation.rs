@@ -37,11 +37,32 @@ pub fn exp_fast(x: f32) -> f32 {
     e * f32::from_bits(bits)
 }
 
-/// ELU with α = 1: `x` for `x > 0`, `exp(x) − 1` otherwise.
+/// ELU with α = 1: `x` for `x > 0`, `exp(x) − 1` otherwise; NaN stays NaN (as PyTorch's), so
+/// a non-finite value is never hidden by the layer after it.
 #[inline(always)]
 pub fn elu(x: f32) -> f32 {
     let neg = exp_fast(x.min(0.0)) - 1.0;
-    if x > 0.0 { x } else { neg }
+    if x <= 0.0 { neg } else { x }
+}
+
+/// [`elu`] over `y` in place, compiled for the best instruction set the CPU offers (the
+/// batch-1 forward passes call it between layers).
+pub fn elu_in_place(y: &mut [f32]) {
+    pulp::Arch::new().dispatch(EluInPlace { y });
+}
+
+struct EluInPlace<'a> {
+    y: &'a mut [f32],
+}
+
+impl pulp::WithSimd for EluInPlace<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        for v in self.y.iter_mut() {
+            *v = elu(*v);
+        }
+    }
 }
 
 /// Adds `bias` to every row of the row-major `rows × bias.len()` matrix `y`, then applies
@@ -126,6 +147,21 @@ mod tests {
         assert_eq!(elu(0.0), 0.0);
         assert!((elu(-1.0) - (-0.632_120_56)).abs() < 1e-6);
         assert!((elu(-100.0) + 1.0).abs() < 1e-6);
+        assert!(elu(f32::NAN).is_nan(), "ELU hid a NaN");
+        assert_eq!(elu(f32::INFINITY), f32::INFINITY);
+        assert_eq!(elu(f32::NEG_INFINITY), -1.0);
+    }
+
+    #[test]
+    fn elu_in_place_is_elu_elementwise() {
+        // every lane of a SIMD width, a tail, NaN and both signs of zero
+        let mut y: Vec<f32> = (0..37).map(|i| (i as f32 - 18.0) * 0.37).collect();
+        y[5] = f32::NAN;
+        y[6] = -0.0;
+        let want: Vec<u32> = y.iter().map(|&v| elu(v).to_bits()).collect();
+        elu_in_place(&mut y);
+        let got: Vec<u32> = y.iter().map(|v| v.to_bits()).collect();
+        assert_eq!(got, want);
     }
 
     #[test]

@@ -26,7 +26,7 @@ mod normalizer;
 mod par;
 mod split;
 
-pub use activation::{elu, exp_fast};
+pub use activation::{elu, elu_in_place, exp_fast};
 pub use adam::{Adam, clip_grad_norm, grad_norm};
 pub use checkpoint::{FORMAT_VERSION, Tensor, TensorFile, atomic_write, check_meta};
 pub use error::NnError;

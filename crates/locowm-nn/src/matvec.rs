@@ -228,6 +228,17 @@ fn round_half_away(t: f32) -> i32 {
     (t + 0.5f32.copysign(t)) as i32
 }
 
+/// [`round_half_away`] of a `t` with `|t| ≤ X_LEVELS` (an input scaled by its largest
+/// magnitude), without a float-to-int cast, which LLVM scalarises: the rounded value is
+/// integral and below 2^22 in magnitude, so adding 1.5 · 2^23 puts it, exactly, in the low
+/// mantissa bits.
+#[inline(always)]
+fn quantise_input(t: f32) -> i32 {
+    const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23
+    let r = (t + 0.5f32.copysign(t)).trunc();
+    (r + ROUND).to_bits() as i32 - ROUND.to_bits() as i32
+}
+
 /// Quantises `w` (`rows × n`, row-major, finite, `n ≤ INT8_MAX_FAN_IN`) per row.
 pub(crate) fn pack_int8(w: &[f32], rows: usize, n: usize) -> Int8Layer {
     let pairs = n.div_ceil(2);
@@ -302,15 +313,14 @@ fn int8_layer(
         out.copy_from_slice(b);
         return;
     }
-    let (mut max, mut finite) = (0.0f32, true);
-    for v in x {
-        finite &= v.is_finite();
-        max = max.max(v.abs());
-    }
-    if !finite {
+    // the largest magnitude as an integer maximum of the magnitudes' bits (their order is the
+    // floats' order, and every non-finite value lies above the finite ones), so it vectorises
+    let max_bits = x.iter().fold(0u32, |m, v| m.max(v.to_bits() & 0x7fff_ffff));
+    if max_bits >= f32::INFINITY.to_bits() {
         out.fill(f32::NAN);
         return;
     }
+    let max = f32::from_bits(max_bits);
     // input pairs as packed i16s (low half x_2k, high half x_2k+1), as pmaddwd reads them
     let mut xp = [0i32; INT8_MAX_FAN_IN / 2];
     let s_x = max / X_LEVELS;
@@ -318,11 +328,11 @@ fn int8_layer(
         let inv = X_LEVELS / max;
         let (xe, xo) = x.split_at(n - n % 2);
         for (p, v) in xp.iter_mut().zip(xe.chunks_exact(2)) {
-            let (lo, hi) = (round_half_away(v[0] * inv), round_half_away(v[1] * inv));
+            let (lo, hi) = (quantise_input(v[0] * inv), quantise_input(v[1] * inv));
             *p = (hi << 16) | (lo & 0xffff);
         }
         if let Some(&v) = xo.first() {
-            xp[n / 2] = round_half_away(v * inv) & 0xffff;
+            xp[n / 2] = quantise_input(v * inv) & 0xffff;
         }
     }
     let xp = &xp[..layer.pairs];
@@ -335,9 +345,10 @@ fn int8_layer(
         .take(b.len().div_ceil(BLOCK))
     {
         block(&mut acc, blk, xp);
-        let lo = bi * BLOCK;
-        for (l, o) in out[lo..(lo + BLOCK).min(b.len())].iter_mut().enumerate() {
-            *o = acc[l] as f32 * (layer.scale[lo + l] * s_x) + b[lo + l];
+        let (lo, hi) = (bi * BLOCK, (bi * BLOCK + BLOCK).min(b.len()));
+        let rows = out[lo..hi].iter_mut().zip(&layer.scale[lo..hi]).zip(&b[lo..hi]);
+        for (((o, &s), &bias), &a) in rows.zip(&acc) {
+            *o = a as f32 * (s * s_x) + bias;
         }
     }
 }
@@ -612,13 +623,42 @@ mod tests {
                     assert_eq!(fast, slow, "{path}: {rows}×{n} block {bi}");
                 }
             }
+            // the whole layer (the input's quantisation included) as the SIMD dispatch and as
+            // portable code: the same bits
+            let mut portable = vec![0.0; rows];
+            int8_layer(&mut portable, &layer, &x, &b, int8_block_portable);
+            matvec_bias_int8(&mut got, &layer, &x, &b);
+            assert_eq!(
+                got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                portable.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "{rows}×{n}: dispatched and portable layers differ"
+            );
             let mut zero = vec![1.0; rows];
             matvec_bias_int8(&mut zero, &layer, &vec![0.0; n], &b);
             assert_eq!(zero, b, "a zero input gives the bias");
-            let mut bad = x.clone();
-            bad[n / 2] = f32::INFINITY;
-            matvec_bias_int8(&mut got, &layer, &bad, &b);
-            assert!(got.iter().all(|v| v.is_nan()), "a non-finite input is not hidden");
+            for v in [f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
+                let mut bad = x.clone();
+                bad[n / 2] = v;
+                matvec_bias_int8(&mut got, &layer, &bad, &b);
+                assert!(got.iter().all(|v| v.is_nan()), "a non-finite input ({v}) is not hidden");
+            }
+        }
+    }
+
+    /// The cast-free input rounding is `round_half_away` on every value the scaled input can
+    /// take: each integer and half-integer in ±16383, and the floats on either side of them.
+    #[test]
+    fn input_quantisation_rounds_half_away_from_zero() {
+        assert_eq!(
+            (quantise_input(2.5), quantise_input(-2.5), quantise_input(-0.0)),
+            (3, -3, 0)
+        );
+        assert_eq!((quantise_input(2.499_999_8), quantise_input(16383.0)), (2, 16383));
+        for i in -32766..=32766 {
+            let t = i as f32 * 0.5;
+            for v in [t, t.next_down(), t.next_up()] {
+                assert_eq!(quantise_input(v), round_half_away(v), "{v}");
+            }
         }
     }
 

@@ -4,7 +4,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef};
 use rand::Rng;
 
-use crate::activation::{bias_act_rows, elu, elu_backward_from_output};
+use crate::activation::{bias_act_rows, elu_backward_from_output, elu_in_place};
 use crate::error::NnError;
 use rayon::prelude::*;
 
@@ -752,9 +752,7 @@ impl Mlp {
                 Some(Packed::Int8(q)) => crate::matvec::matvec_bias_int8(out, &q[l], input, b),
             }
             if l < last {
-                for v in out.iter_mut() {
-                    *v = elu(*v);
-                }
+                elu_in_place(out);
             }
         }
         &ws.acts[last][..self.output_dim()]

@@ -8,7 +8,7 @@
 //! says which are late.
 
 use crate::matvec::{self, Int8Layer};
-use crate::{InferencePrecision, Mlp, MlpWorkspace, NnError, elu};
+use crate::{InferencePrecision, Mlp, MlpWorkspace, NnError, elu_in_place};
 
 /// One part's weights in the network's inference precision.
 #[derive(Clone, Debug)]
@@ -173,9 +173,7 @@ impl Mlp {
         let out = &mut ws.acts[0][..self.sizes()[1]];
         split.w_late.matvec(out, &split.x_late, &split.pre);
         if last > 0 {
-            for v in out.iter_mut() {
-                *v = elu(*v);
-            }
+            elu_in_place(out);
         }
         self.forward_one_from(1, ws)
     }

@@ -158,6 +158,25 @@ fn int8_inference() {
     assert_eq!(wide.inference_precision(), F32);
 }
 
+/// A non-finite input reaches the output at every precision, batch 1 and batched: no layer
+/// (ELU included: ELU(NaN) was 0 before session 27) turns it into a finite action.
+#[test]
+fn a_non_finite_input_is_never_hidden() {
+    use locowm_nn::InferencePrecision;
+    for p in InferencePrecision::ALL {
+        let mut m = net(&[20, 16, 8, 3], 6);
+        m.set_inference_precision(p).unwrap();
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut x = inputs(20, 7);
+            x[11] = bad;
+            let y = m.forward_one(&x, &mut m.workspace(1)).to_vec();
+            assert!(y.iter().all(|v| !v.is_finite()), "{}: input {bad} gave {y:?}", p.name());
+            let y = m.forward(&x, 1, &mut m.workspace(1), Parallelism::Seq).to_vec();
+            assert!(y.iter().any(|v| !v.is_finite()), "batched: input {bad} gave {y:?}");
+        }
+    }
+}
+
 #[test]
 fn parallel_forward_and_backward_equal_sequential() {
     // two hidden layers, input gradients, and a batch that is no multiple of the backward's
