@@ -207,6 +207,24 @@ fn nn_cases() -> Result<Vec<NnCase>> {
                         })
                     }),
                 ));
+                // the deploy tick's precision (no peer: PyTorch has no 8-bit batch-1 path)
+                let mut q = Mlp::clone(&m);
+                q.set_inference_precision(locowm_nn::InferencePrecision::Int8)?;
+                let (x1, mut wsq, p) = (random(sizes[0], &mut rng), q.workspace(1), pool.clone());
+                cases.push(case(
+                    "forward_b1_int8",
+                    false,
+                    true,
+                    Box::new(move || {
+                        p.install(|| {
+                            rate(100, 15, || {
+                                for _ in 0..100 {
+                                    std::hint::black_box(q.forward_one(&x1, &mut wsq));
+                                }
+                            })
+                        })
+                    }),
+                ));
             }
         }
     }
