@@ -191,40 +191,28 @@ fn nn_cases() -> Result<Vec<NnCase>> {
                 ));
             }
             if threads == 1 {
-                let x1 = random(sizes[0], &mut rng);
-                let (mut ws1, p, mm) = (m.workspace(1), pool.clone(), m.clone());
-                cases.push(case(
-                    "forward_b1",
-                    true,
-                    true,
-                    Box::new(move || {
-                        p.install(|| {
-                            rate(100, 15, || {
-                                for _ in 0..100 {
-                                    std::hint::black_box(mm.forward_one(&x1, &mut ws1));
-                                }
+                // f32 (the peer has it) and the deploy tick's 8-bit weights (PyTorch has no
+                // 8-bit batch-1 path)
+                use locowm_nn::InferencePrecision::{F32, Int8};
+                for (kind, precision, peer) in [("forward_b1", F32, true), ("forward_b1_int8", Int8, false)] {
+                    let mut mm = Mlp::clone(&m);
+                    mm.set_inference_precision(precision)?;
+                    let (x1, mut ws1, p) = (random(sizes[0], &mut rng), mm.workspace(1), pool.clone());
+                    cases.push(case(
+                        kind,
+                        peer,
+                        true,
+                        Box::new(move || {
+                            p.install(|| {
+                                rate(100, 15, || {
+                                    for _ in 0..100 {
+                                        std::hint::black_box(mm.forward_one(&x1, &mut ws1));
+                                    }
+                                })
                             })
-                        })
-                    }),
-                ));
-                // the deploy tick's precision (no peer: PyTorch has no 8-bit batch-1 path)
-                let mut q = Mlp::clone(&m);
-                q.set_inference_precision(locowm_nn::InferencePrecision::Int8)?;
-                let (x1, mut wsq, p) = (random(sizes[0], &mut rng), q.workspace(1), pool.clone());
-                cases.push(case(
-                    "forward_b1_int8",
-                    false,
-                    true,
-                    Box::new(move || {
-                        p.install(|| {
-                            rate(100, 15, || {
-                                for _ in 0..100 {
-                                    std::hint::black_box(q.forward_one(&x1, &mut wsq));
-                                }
-                            })
-                        })
-                    }),
-                ));
+                        }),
+                    ));
+                }
             }
         }
     }
