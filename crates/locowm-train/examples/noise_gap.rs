@@ -22,7 +22,9 @@ use locowm_sim::{RobotModel, default_urdf};
 use locowm_spec::ACTIONS;
 use locowm_train::stage1::Stage1;
 
-/// The mean policy plus seeded Gaussian noise of std `sigma` (xorshift64 and Box–Muller).
+/// The mean policy plus seeded Gaussian noise of std `sigma` (xorshift64 and Box–Muller, as
+/// `locowm_nn::standard_normal` draws, inlined because locowm-train does not depend on `rand`;
+/// the stream is the one docs/results.md's session-28 figures were measured with).
 struct Noisy {
     inner: MlpController,
     sigma: Vec<f32>,
