@@ -63,6 +63,7 @@ at_both_steps!(
     the_robot_stands_on_a_bridge_block,
     rolls_over_standing_astride_a_bridge_edge,
     a_reset_leaves_nothing_of_the_last_episode,
+    loses_speed_on_the_rough_tiles_as_mujoco_does,
 );
 
 /// The collider is the sampled map: ray casts onto it hit where `height_at` says.
@@ -502,4 +503,175 @@ fn world_snapshot_restore_is_bit_identical() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("simulator state") && e.contains("bodies"), "{e}");
+}
+
+/// Rolling over the Stage-1 grid's rough tiles (issue 22): legs held at q0, the wheels ramped
+/// to 10 rad/s over 1 s as in [`drives_at_omega_times_r`], from 13 lateral starts on flat
+/// ground and on the full-difficulty Perlin and random-uniform tiles of
+/// [`TerrainGrid::rough`]. The rough tiles cost the robot a quarter to a third of its speed,
+/// and MuJoCo on the same height map (an hfield), gains and starts loses as much: our
+/// wheel–height-field contact is not where a blind policy's learned overdrive on flat ground
+/// comes from (docs/results.md, "Session 29").
+///
+/// The MuJoCo figures are `bench/python/mujoco_roll.py <scene>` (MuJoCo 4.2.0) on the scene
+/// this check writes when `LOCOWM_ROLL_SCENE=<dir>` is set:
+/// `LOCOWM_ROLL_SCENE=/tmp/roll cargo test -p locowm-sim --test physics rough -- --nocapture`.
+/// Each is the mean forward speed over the 2 s window of the drives that stayed upright (roll
+/// RMS ≤ 30°): flat 13 of 13 at 0.859 m/s; Perlin 11 of 13 at 0.625; random 12 of 13 at 0.601
+/// (5 ms); at 10 ms 0.857, 0.613 (11 of 13), 0.593 (12 of 13). Ours at 5 ms: 0.854, 0.665 (9 of
+/// 13), 0.593 (12 of 13); at 10 ms, the coarse option, 0.867, 0.569 (12 of 13), 0.516 (12 of 13),
+/// and before its margin was raised to 0.01 m the wheels stalled (0.236 and 0.049 m/s).
+fn loses_speed_on_the_rough_tiles_as_mujoco_does(dt: f32) {
+    const STARTS_Y: [f32; 13] = [-3.0, -2.5, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0];
+    const START_X: f32 = -2.5;
+    const ROLLED_DEG: f32 = 30.0;
+    // settle at q0, ramp, lead-in, measured window (s)
+    const PHASES: [f32; 4] = [1.0, 1.0, 1.0, 2.0];
+    // `LOCOWM_ROLL_OMEGA=<rad/s>` drives at another wheel speed for the record; the MuJoCo
+    // figures are at 10 rad/s, so the comparison is then printed, not asserted
+    let omega: f32 = match std::env::var("LOCOWM_ROLL_OMEGA") {
+        Ok(v) => v
+            .parse()
+            .ok()
+            .filter(|w: &f32| w.is_finite())
+            .unwrap_or_else(|| panic!("LOCOWM_ROLL_OMEGA={v}: not a finite number")),
+        Err(_) => 10.0,
+    };
+    let mujoco = |ground: &str| match (ground, dt == DT_COARSE) {
+        ("flat", false) => 0.859,
+        ("perlin", false) => 0.625,
+        ("random", false) => 0.601,
+        ("flat", true) => 0.857,
+        ("perlin", true) => 0.613,
+        (_, true) => 0.593,
+        _ => unreachable!(),
+    };
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let physics = physics_at(dt);
+    let act = Actuation::default();
+    let (flat, rough) = (TerrainGrid::flat(), TerrainGrid::rough());
+    let rough_map = rough.build();
+    let scene_dir = std::env::var_os("LOCOWM_ROLL_SCENE").map(std::path::PathBuf::from);
+    let (mut scene_cases, mut summary) = (Vec::new(), Vec::new());
+    for (name, grid, col) in [("flat", &flat, 0), ("perlin", &rough, 0), ("random", &rough, 4)] {
+        let map = if name == "flat" {
+            flat.build()
+        } else {
+            rough_map.clone()
+        };
+        let ground = Ground::from_heightmap(&map);
+        let (cx, cy) = grid.tile_centre(0, col);
+        let (mut spawns, mut speeds, mut rolls) = (Vec::new(), Vec::new(), Vec::new());
+        for dy in STARTS_Y {
+            let (x, y) = (cx + START_X, cy + dy);
+            // dropped 0.45 m above the highest ground within ±0.5 m
+            let top = (0..=10)
+                .flat_map(|i| (0..=10).map(move |j| (i, j)))
+                .map(|(i, j)| map.height_at(x - 0.5 + 0.1 * i as f32, y - 0.5 + 0.1 * j as f32))
+                .fold(f32::MIN, f32::max);
+            let spawn = [x, y, top + 0.45];
+            let mut w = World::new(&model, &ground, &physics, act.clone(), 0.0);
+            let pose = Pose::from_translation(Vector::new(spawn[0], spawn[1], spawn[2]));
+            w.reset_state(pose, Vector::ZERO, Vector::ZERO, &act.q0, &[0.0; 16]);
+            let start = steps_in(&w, PHASES[0] + PHASES[1] + PHASES[2]);
+            let total = steps_in(&w, PHASES.iter().sum());
+            let mut targets = act.q0;
+            let (mut x0, mut p2, mut r2) = (0.0, 0.0f64, 0.0f64);
+            for i in 0..total {
+                let t = (i + 1) as f32 * dt - PHASES[0];
+                for v in &mut targets[12..] {
+                    *v = omega * (t / PHASES[1]).clamp(0.0, 1.0);
+                }
+                w.set_targets(&targets);
+                w.step();
+                if i + 1 == start {
+                    x0 = w.base_pose().translation.x;
+                }
+                if i + 1 > start {
+                    let (pitch, roll) = pitch_roll(&w);
+                    p2 += f64::from(pitch.to_degrees()).powi(2);
+                    r2 += f64::from(roll.to_degrees()).powi(2);
+                }
+            }
+            let v = (w.base_pose().translation.x - x0) / PHASES[3];
+            let roll_rms = (r2 / (total - start) as f64).sqrt() as f32;
+            let pitch_rms = (p2 / (total - start) as f64).sqrt();
+            println!("{name:<7} start y {dy:+.1}: v_x {v:.3} m/s, pitch RMS {pitch_rms:.1}°, roll RMS {roll_rms:.1}°");
+            spawns.push(spawn);
+            speeds.push(v);
+            rolls.push(roll_rms);
+        }
+        let upright: Vec<f32> = speeds
+            .iter()
+            .zip(&rolls)
+            .filter(|(_, r)| **r <= ROLLED_DEG)
+            .map(|(v, _)| *v)
+            .collect();
+        let mean = upright.iter().sum::<f32>() / upright.len().max(1) as f32;
+        println!(
+            "{name} at {dt} s steps, {omega} rad/s: {} of 13 upright, mean v_x {mean:.3} m/s (MuJoCo at 10 rad/s {})",
+            upright.len(),
+            mujoco(name)
+        );
+        summary.push((name, upright.len(), mean));
+        let mut case = serde_json::json!({"ground": name, "spawn": spawns, "ours_v_x": speeds, "ours_roll_rms": rolls});
+        if name != "flat" {
+            case["nx"] = map.nx.into();
+            case["ny"] = map.ny.into();
+            case["res"] = map.res.into();
+            case["x0"] = map.x0.into();
+            case["y0"] = map.y0.into();
+        }
+        scene_cases.push((case, map));
+    }
+    if let Some(dir) = scene_dir {
+        std::fs::create_dir_all(&dir).unwrap();
+        let tag = if dt == DT_COARSE { "10ms" } else { "5ms" };
+        let tag = if omega == 10.0 {
+            tag.to_string()
+        } else {
+            format!("{tag}-{omega}rad")
+        };
+        let mut cases = Vec::new();
+        for (mut case, map) in scene_cases {
+            if case["ground"] != "flat" {
+                let heights = dir.join(format!("rough-{}.f32", case["ground"].as_str().unwrap()));
+                let bytes: Vec<u8> = map.h.iter().flat_map(|v| v.to_le_bytes()).collect();
+                std::fs::write(&heights, bytes).unwrap();
+                case["heights"] = serde_json::json!(heights);
+            }
+            cases.push(case);
+        }
+        let scene = serde_json::json!({
+            "urdf": default_urdf(), "dt": dt, "kp": act.leg_kp, "kd": act.leg_kd,
+            "wheel_kd": act.wheel_kd, "effort_limit": act.effort_limit, "q0": act.q0,
+            "friction": physics.ground_friction, "settle": PHASES[0], "ramp": PHASES[1],
+            "lead": PHASES[2], "window": PHASES[3], "omega": omega, "starts_y": STARTS_Y,
+            "rolled_deg": ROLLED_DEG, "cases": cases,
+        });
+        let path = dir.join(format!("roll-{tag}.json"));
+        std::fs::write(&path, serde_json::to_string_pretty(&scene).unwrap()).unwrap();
+        println!("scene for bench/python/mujoco_roll.py: {}", path.display());
+    }
+    // the scene is written first, so a failing check can still be rerun in MuJoCo
+    if omega != 10.0 {
+        return;
+    }
+    for (name, n_upright, mean) in summary {
+        if name == "flat" {
+            assert_eq!(n_upright, 13, "flat: every drive stays upright");
+            assert!((mean - mujoco(name)).abs() < 0.03, "flat: v_x {mean}");
+        } else {
+            // MuJoCo keeps 11–12 of 13 upright; both engines lose the odd start to a
+            // roll-over. Soft (MuJoCo) and speculative (rapier) contacts differ by up to
+            // 6 % at 5 ms and 13 % at 10 ms here; a stalling contact loses 60–90 %.
+            assert!(n_upright >= 9, "{name}: {} of 13 upright", n_upright);
+            let rel = mean / mujoco(name) - 1.0;
+            assert!(
+                rel.abs() < 0.15,
+                "{name}: v_x {mean} m/s, {:+.1} % of MuJoCo's",
+                100.0 * rel
+            );
+        }
+    }
 }

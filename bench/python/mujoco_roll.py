@@ -1,0 +1,112 @@
+"""Peer check for locowm-sim's `loses_speed_on_the_rough_tiles_as_mujoco_does` (tests/physics.rs):
+the Go2-W holding q0 with its wheels ramped to a speed, on flat ground and on locowm-sim's
+rough height map (as an hfield), in MuJoCo with the same gains, limits, time step and starts.
+
+usage: LOCOWM_ROLL_SCENE=/tmp/roll cargo test -p locowm-sim --test physics rough -- --nocapture
+       python bench/python/mujoco_roll.py /tmp/roll/roll-5ms.json   (and roll-10ms.json)
+
+Prints one line per start (ground, start_y, v_x over the window, pitch and roll RMS in degrees,
+lateral drift) and one JSON line per ground: how many drives stayed upright (roll RMS within the
+scene's rolled_deg) and their mean v_x, ours beside MuJoCo's.
+"""
+import json
+import sys
+
+import mujoco
+import numpy as np
+
+
+def build(scene, case):
+    spec = mujoco.MjSpec.from_file(scene["urdf"])
+    spec.option.timestep = scene["dt"]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.worldbody.first_body().add_freejoint()
+    mu = scene["friction"]
+    if "heights" in case:
+        nx, ny, res = case["nx"], case["ny"], case["res"]
+        h = np.fromfile(case["heights"], dtype="<f4").reshape(ny, nx)
+        lo, hi = float(h.min()), float(h.max())
+        rise = max(hi - lo, 1e-3)
+        sx, sy = (nx - 1) * res / 2, (ny - 1) * res / 2
+        hf = spec.add_hfield(name="ground", nrow=ny, ncol=nx, size=[sx, sy, rise, 0.1])
+        hf.userdata = ((h - lo) / rise).astype(np.float32).ravel().tolist()
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="ground",
+                                pos=[case["x0"] + sx, case["y0"] + sy, lo], friction=[mu, 0.005, 0.0001])
+    else:
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[100, 100, 0.1],
+                                friction=[mu, 0.005, 0.0001])
+    legs = ["FR", "FL", "RR", "RL"]
+    joints = [f"{l}_{j}_joint" for l in legs for j in ["hip", "thigh", "calf"]] + [f"{l}_foot_joint" for l in legs]
+    for k, j in enumerate(joints):
+        a = spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.forcelimited = True
+        a.forcerange = [-scene["effort_limit"], scene["effort_limit"]]
+        kp, kd = (scene["kp"], scene["kd"]) if k < 12 else (0.0, scene["wheel_kd"])
+        a.gainprm = [kp if k < 12 else kd] + [0.0] * 9
+        a.biasprm = [0.0, -kp, -kd] + [0.0] * 7
+        a.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    m = spec.compile()
+    ground = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
+    for g in range(m.ngeom):  # robot–ground contacts only, as in locowm-sim
+        m.geom_contype[g], m.geom_conaffinity[g] = (0, 1) if g in ground else (1, 0)
+    adr = [m.jnt_qposadr[m.joint(j).id] for j in joints]
+    return m, adr
+
+
+def pitch_roll(q):
+    w, x, y, z = q
+    pitch = np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1, 1)))
+    roll = np.degrees(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
+    return pitch, roll
+
+
+def drive(scene, m, adr, spawn):
+    d = mujoco.MjData(m)
+    d.qpos[:3] = spawn
+    q0 = np.array(scene["q0"])
+    d.qpos[adr] = q0
+    dt = scene["dt"]
+    n = lambda s: int(round(s / dt))
+    settle, ramp, lead, window, omega = (scene[k] for k in ["settle", "ramp", "lead", "window", "omega"])
+    start, total = n(settle + ramp + lead), n(settle + ramp + lead + window)
+    p2 = r2 = 0.0
+    x0 = y0 = 0.0
+    for i in range(total):
+        t = (i + 1) * dt - settle
+        d.ctrl[:12] = q0[:12]
+        d.ctrl[12:] = omega * min(max(t / ramp, 0.0), 1.0)
+        mujoco.mj_step(m, d)
+        if i + 1 == start:
+            x0, y0 = d.qpos[0], d.qpos[1]
+        if i + 1 > start:
+            p, r = pitch_roll(d.qpos[3:7])
+            p2 += p * p
+            r2 += r * r
+    k = total - start
+    return (d.qpos[0] - x0) / window, np.sqrt(p2 / k), np.sqrt(r2 / k), d.qpos[1] - y0
+
+
+def main():
+    scene = json.load(open(sys.argv[1]))
+    summary = {}
+    for case in scene["cases"]:
+        m, adr = build(scene, case)
+        speeds, rolls = [], []
+        for spawn, dy in zip(case["spawn"], scene["starts_y"]):
+            v, p, r, drift = drive(scene, m, adr, spawn)
+            print(f"{case['ground']:<8} {dy:>7.1f}  {v:>9.3f}  {p:>13.2f}  {r:>12.2f}  {drift:>17.3f}")
+            speeds.append(float(v))
+            rolls.append(float(r))
+        limit = scene["rolled_deg"]
+
+        def upright(vs, rs):
+            kept = [v for v, r in zip(vs, rs) if r <= limit]
+            return {"upright": len(kept), "of": len(vs), "mean_v_x": float(np.mean(kept)) if kept else None}
+
+        summary[case["ground"]] = {"mujoco": upright(speeds, rolls),
+                                   "ours": upright(case["ours_v_x"], case["ours_roll_rms"])}
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
