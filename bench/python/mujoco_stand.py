@@ -2,12 +2,13 @@
 with the same gains, limits and time step as locowm-sim. Prints base pose and hip angles over
 time, to compare with `cargo test -p locowm-sim --test physics stand_still_long -- --nocapture`.
 
-usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m] [wheel_step_rad_s]
+usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m] [wheel_step_rad_s] [spawn_z_m]
 
 With a bridge height, the +y half of the ground is raised by it (the one-sided bridge of the
 evaluation lanes) and the robot is dropped straddling the edge from 0.5 m above the bridge.
 With a wheel step, the wheel targets jump from 0 to it at t = 1 s through locowm-sim's 15 Hz
 first-order filter (α = 0.84816 per 20 ms control step), as `scenarios/drive-flat.toml` does.
+The base starts spawn_z_m (default 0.4975) above the ground, or above the bridge's top.
 """
 import sys
 import numpy as np
@@ -17,6 +18,7 @@ urdf = sys.argv[1] if len(sys.argv) > 1 else "assets/go2w.urdf"
 seconds = float(sys.argv[2]) if len(sys.argv) > 2 else 15.0
 bridge = float(sys.argv[3]) if len(sys.argv) > 3 else 0.0
 wheel_step = float(sys.argv[4]) if len(sys.argv) > 4 else 0.0
+spawn_z = float(sys.argv[5]) if len(sys.argv) > 5 else 0.4975
 spec = mujoco.MjSpec.from_file(urdf)
 spec.option.timestep = 0.005
 spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -44,7 +46,7 @@ ground = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
 for g in range(m.ngeom):
     m.geom_contype[g], m.geom_conaffinity[g] = (0, 1) if g in ground else (1, 0)
 d = mujoco.MjData(m)
-d.qpos[2] = 0.4975 + bridge
+d.qpos[2] = spawn_z + bridge
 for k, j in enumerate(joints):
     d.qpos[m.jnt_qposadr[m.joint(j).id]] = q0[k]
 d.ctrl[:12] = q0[:12]
