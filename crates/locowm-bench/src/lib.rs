@@ -420,6 +420,7 @@ pub fn bench_sim(as_json: bool, steps: usize, mujoco: Option<String>, rounds: us
                 cases.push(json!({"name": format!("64env_{terrain}_{stepping}_vs_mujoco"), "envs": 64,
                     "threads": all, "terrain": terrain, "physics_dt": cfg.physics_dt,
                     "physics_steps_per_control_step": cfg.decimation, "pgs_iterations": cfg.pgs_iterations,
+                    "prediction_distance": cfg.prediction_distance,
                     "ours_physics_steps_per_s": o * d, "mujoco_physics_steps_per_s": t * d,
                     "ours_control_steps_per_s": o, "mujoco_control_steps_per_s": t, "ratio": r,
                     "rounds": {"ours_control_steps_per_s": ours, "mujoco_control_steps_per_s": theirs, "ratio": ratios}}));
@@ -464,7 +465,8 @@ pub fn bench_sim(as_json: bool, steps: usize, mujoco: Option<String>, rounds: us
         cases.push(
             json!({"name": name, "envs": envs, "threads": threads, "terrain": terrain,
             "physics_dt": cfg.physics_dt, "physics_steps_per_control_step": cfg.decimation,
-            "pgs_iterations": cfg.pgs_iterations, "control_steps_per_s": rate}),
+            "pgs_iterations": cfg.pgs_iterations, "prediction_distance": cfg.prediction_distance,
+            "control_steps_per_s": rate}),
         );
     }
     println!("{}", json!({"bench": "sim", "cases": cases}));
