@@ -15,42 +15,7 @@ import sys
 import mujoco
 import numpy as np
 
-
-def build(scene, case):
-    spec = mujoco.MjSpec.from_file(scene["urdf"])
-    spec.option.timestep = scene["dt"]
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.worldbody.first_body().add_freejoint()
-    mu = scene["friction"]
-    if "heights" in case:
-        nx, ny, res = case["nx"], case["ny"], case["res"]
-        h = np.fromfile(case["heights"], dtype="<f4").reshape(ny, nx)
-        lo, hi = float(h.min()), float(h.max())
-        rise = max(hi - lo, 1e-3)
-        sx, sy = (nx - 1) * res / 2, (ny - 1) * res / 2
-        hf = spec.add_hfield(name="ground", nrow=ny, ncol=nx, size=[sx, sy, rise, 0.1])
-        hf.userdata = ((h - lo) / rise).astype(np.float32).ravel().tolist()
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="ground",
-                                pos=[case["x0"] + sx, case["y0"] + sy, lo], friction=[mu, 0.005, 0.0001])
-    else:
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[100, 100, 0.1],
-                                friction=[mu, 0.005, 0.0001])
-    legs = ["FR", "FL", "RR", "RL"]
-    joints = [f"{l}_{j}_joint" for l in legs for j in ["hip", "thigh", "calf"]] + [f"{l}_foot_joint" for l in legs]
-    for k, j in enumerate(joints):
-        a = spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        a.forcelimited = True
-        a.forcerange = [-scene["effort_limit"], scene["effort_limit"]]
-        kp, kd = (scene["kp"], scene["kd"]) if k < 12 else (0.0, scene["wheel_kd"])
-        a.gainprm = [kp if k < 12 else kd] + [0.0] * 9
-        a.biasprm = [0.0, -kp, -kd] + [0.0] * 7
-        a.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-    m = spec.compile()
-    ground = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
-    for g in range(m.ngeom):  # robot–ground contacts only, as in locowm-sim
-        m.geom_contype[g], m.geom_conaffinity[g] = (0, 1) if g in ground else (1, 0)
-    adr = [m.jnt_qposadr[m.joint(j).id] for j in joints]
-    return m, adr
+from mujoco_sim import build  # the same model, actuators and ground as the throughput peer
 
 
 def pitch_roll(q):
@@ -90,7 +55,7 @@ def main():
     scene = json.load(open(sys.argv[1]))
     summary = {}
     for case in scene["cases"]:
-        m, adr = build(scene, case)
+        m, adr = build({**scene, **case})
         speeds, rolls = [], []
         for spawn, dy in zip(case["spawn"], scene["starts_y"]):
             v, p, r, drift = drive(scene, m, adr, spawn)
