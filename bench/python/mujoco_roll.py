@@ -7,7 +7,8 @@ usage: LOCOWM_ROLL_SCENE=/tmp/roll cargo test -p locowm-sim --test physics rough
 
 Prints one line per start (ground, start_y, v_x over the window, pitch and roll RMS in degrees,
 lateral drift) and one JSON line per ground: how many drives stayed upright (roll RMS within the
-scene's rolled_deg) and their mean v_x, ours beside MuJoCo's.
+scene's rolled_deg) and their mean v_x, ours beside MuJoCo's, and both engines' means over the
+starts that stayed upright in both.
 """
 import json
 import sys
@@ -68,8 +69,13 @@ def main():
             kept = [v for v, r in zip(vs, rs) if r <= limit]
             return {"upright": len(kept), "of": len(vs), "mean_v_x": float(np.mean(kept)) if kept else None}
 
+        both = [k for k in range(len(speeds)) if rolls[k] <= limit and case["ours_roll_rms"][k] <= limit]
         summary[case["ground"]] = {"mujoco": upright(speeds, rolls),
-                                   "ours": upright(case["ours_v_x"], case["ours_roll_rms"])}
+                                   "ours": upright(case["ours_v_x"], case["ours_roll_rms"]),
+                                   "upright_in_both": {
+                                       "starts": len(both),
+                                       "mujoco_mean_v_x": float(np.mean([speeds[k] for k in both])) if both else None,
+                                       "ours_mean_v_x": float(np.mean([case["ours_v_x"][k] for k in both])) if both else None}}
     print(json.dumps(summary))
 
 

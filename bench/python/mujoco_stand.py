@@ -5,7 +5,7 @@ time, to compare with `cargo test -p locowm-sim --test physics stand_still_long 
 usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m] [wheel_step_rad_s] [spawn_z_m]
 
 With a bridge height, the +y half of the ground is raised by it (the one-sided bridge of the
-evaluation lanes) and the robot is dropped straddling the edge from 0.5 m above the bridge.
+evaluation lanes) and the robot is dropped straddling the edge from spawn_z_m above the bridge.
 With a wheel step, the wheel targets jump from 0 to it at t = 1 s through locowm-sim's 15 Hz
 first-order filter (α = 0.84816 per 20 ms control step), as `scenarios/drive-flat.toml` does.
 The base starts spawn_z_m (default 0.4975) above the ground, or above the bridge's top.

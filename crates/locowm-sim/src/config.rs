@@ -320,8 +320,8 @@ impl EnvConfig {
     /// 4 PGS iterations instead of 2 (with 2, the 15 s stance, the ω·r drive and the push
     /// recovery checks fail at 10 ms), and a speculative-contact margin of 0.01 m, one step's
     /// travel at 1 m/s as the default's 0.005 m is at 5 ms (with 0.005 m at 10 ms the wheels
-    /// stall on the rough tiles: 0.24 and 0.05 m/s where MuJoCo rolls at 0.61 and 0.59, session
-    /// 29). About twice the control steps/s of the default 4 × 5 ms; never the default
+    /// stall on the rough tiles: 0.236 and 0.049 m/s where MuJoCo rolls at 0.613 and 0.593,
+    /// session 29). About twice the control steps/s of the default 4 × 5 ms; never the default
     /// (docs/results.md, "Simulator against MuJoCo"; docs/decisions.md, "Coarse stepping").
     /// The actuator delay is drawn in whole 10 ms steps, 0–10 ms.
     pub fn coarse_stepping(self) -> Self {

@@ -119,7 +119,8 @@ pub struct PhysicsConfig {
     pub wheel_shape: WheelShape,
     /// rapier's speculative-contact margin, m. rapier's default 0.02 makes every collider
     /// near the ground test many height-field triangles; 0.005 (one physics step at 1 m/s)
-    /// is 1.4× faster on rough ground and keeps the physics tests passing, 0.002 does not.
+    /// is 1.4× faster on rough ground and keeps the physics tests passing at 5 ms, 0.002 does
+    /// not; the 10 ms option needs 0.01 ([`crate::EnvConfig::coarse_stepping`]).
     pub prediction_distance: f32,
     /// Solve friction in rapier's biased pass too (rapier's default: off). It stops the
     /// wheel creep below, but it pumps energy into the payload's contact: payloads topple

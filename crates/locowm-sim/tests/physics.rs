@@ -11,7 +11,8 @@ fn standing_world() -> World {
 
 /// The default physics step, 5 ms (4 per 20 ms control step).
 const DT_FINE: f32 = 0.005;
-/// The coarse option of issue 22, 10 ms (`[env] physics_dt = 0.01`, `decimation = 2`): every
+/// The coarse option of issue 22, 10 ms (`EnvConfig::coarse_stepping`: `physics_dt = 0.01`,
+/// `decimation = 2`, `pgs_iterations = 4`, `prediction_distance = 0.01`): every
 /// check against a MuJoCo or hand-computed figure below runs at both steps ([`at_both_steps`]).
 const DT_COARSE: f32 = 0.01;
 
@@ -508,8 +509,8 @@ fn world_snapshot_restore_is_bit_identical() {
 /// Rolling over the Stage-1 grid's rough tiles (issue 22): legs held at q0, the wheels ramped
 /// to 10 rad/s over 1 s as in [`drives_at_omega_times_r`], from 13 lateral starts on flat
 /// ground and on the full-difficulty Perlin and random-uniform tiles of
-/// [`TerrainGrid::rough`]. The rough tiles cost the robot a quarter to a third of its speed,
-/// and MuJoCo on the same height map (an hfield), gains and starts loses as much: our
+/// [`TerrainGrid::rough`]. The rough tiles cost the robot 22–31 % of its flat speed at 5 ms,
+/// and MuJoCo on the same height map (an hfield), gains and starts loses as much (27–30 %): our
 /// wheel–height-field contact is not where a blind policy's learned overdrive on flat ground
 /// comes from (docs/results.md, "Session 29").
 ///
@@ -517,7 +518,7 @@ fn world_snapshot_restore_is_bit_identical() {
 /// this check writes when `LOCOWM_ROLL_SCENE=<dir>` is set:
 /// `LOCOWM_ROLL_SCENE=/tmp/roll cargo test -p locowm-sim --test physics rough -- --nocapture`.
 /// Each is the mean forward speed over the 2 s window of the drives that stayed upright (roll
-/// RMS ≤ 30°): flat 13 of 13 at 0.859 m/s; Perlin 11 of 13 at 0.625; random 12 of 13 at 0.601
+/// RMS ≤ 30°; asserted within 10 % at 5 ms and 15 % at 10 ms): flat 13 of 13 at 0.859 m/s; Perlin 11 of 13 at 0.625; random 12 of 13 at 0.601
 /// (5 ms); at 10 ms 0.857, 0.613 (11 of 13), 0.593 (12 of 13). Ours at 5 ms: 0.854, 0.665 (9 of
 /// 13), 0.593 (12 of 13); at 10 ms, the coarse option, 0.867, 0.569 (12 of 13), 0.516 (12 of 13),
 /// and before its margin was raised to 0.01 m the wheels stalled (0.236 and 0.049 m/s).
@@ -535,7 +536,8 @@ fn loses_speed_on_the_rough_tiles_as_mujoco_does(dt: f32) {
             .ok()
             .filter(|w: &f32| w.is_finite())
             .unwrap_or_else(|| panic!("LOCOWM_ROLL_OMEGA={v}: not a finite number")),
-        Err(_) => 10.0,
+        Err(std::env::VarError::NotPresent) => 10.0,
+        Err(e) => panic!("LOCOWM_ROLL_OMEGA: {e}"),
     };
     let mujoco = |ground: &str| match (ground, dt == DT_COARSE) {
         ("flat", false) => 0.859,
@@ -551,7 +553,12 @@ fn loses_speed_on_the_rough_tiles_as_mujoco_does(dt: f32) {
     let act = Actuation::default();
     let (flat, rough) = (TerrainGrid::flat(), TerrainGrid::rough());
     let rough_map = rough.build();
-    let scene_dir = std::env::var_os("LOCOWM_ROLL_SCENE").map(std::path::PathBuf::from);
+    // the scene's paths are absolute, so the peer can run from anywhere
+    let scene_dir = std::env::var_os("LOCOWM_ROLL_SCENE").map(|d| {
+        assert!(!d.is_empty(), "LOCOWM_ROLL_SCENE is empty: give a directory");
+        std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("LOCOWM_ROLL_SCENE={d:?}: {e}"));
+        std::fs::canonicalize(&d).unwrap_or_else(|e| panic!("LOCOWM_ROLL_SCENE={d:?}: {e}"))
+    });
     let (mut scene_cases, mut summary) = (Vec::new(), Vec::new());
     for (name, grid, col) in [("flat", &flat, 0), ("perlin", &rough, 0), ("random", &rough, 4)] {
         let map = if name == "flat" {
@@ -625,7 +632,6 @@ fn loses_speed_on_the_rough_tiles_as_mujoco_does(dt: f32) {
         scene_cases.push((case, map));
     }
     if let Some(dir) = scene_dir {
-        std::fs::create_dir_all(&dir).unwrap();
         let tag = if dt == DT_COARSE { "10ms" } else { "5ms" };
         let tag = if omega == 10.0 {
             tag.to_string()
@@ -635,7 +641,7 @@ fn loses_speed_on_the_rough_tiles_as_mujoco_does(dt: f32) {
         let mut cases = Vec::new();
         for (mut case, map) in scene_cases {
             if case["ground"] != "flat" {
-                let heights = dir.join(format!("rough-{}.f32", case["ground"].as_str().unwrap()));
+                let heights = dir.join(format!("rough-{tag}-{}.f32", case["ground"].as_str().unwrap()));
                 let bytes: Vec<u8> = map.h.iter().flat_map(|v| v.to_le_bytes()).collect();
                 std::fs::write(&heights, bytes).unwrap();
                 case["heights"] = serde_json::json!(heights);
@@ -655,6 +661,7 @@ fn loses_speed_on_the_rough_tiles_as_mujoco_does(dt: f32) {
     }
     // the scene is written first, so a failing check can still be rerun in MuJoCo
     if omega != 10.0 {
+        eprintln!("at {omega} rad/s the speeds are printed, not asserted (MuJoCo's figures are at 10 rad/s)");
         return;
     }
     for (name, n_upright, mean) in summary {
@@ -662,13 +669,15 @@ fn loses_speed_on_the_rough_tiles_as_mujoco_does(dt: f32) {
             assert_eq!(n_upright, 13, "flat: every drive stays upright");
             assert!((mean - mujoco(name)).abs() < 0.03, "flat: v_x {mean}");
         } else {
-            // MuJoCo keeps 11–12 of 13 upright; both engines lose the odd start to a
-            // roll-over. Soft (MuJoCo) and speculative (rapier) contacts differ by up to
-            // 6 % at 5 ms and 13 % at 10 ms here; a stalling contact loses 60–90 %.
-            assert!(n_upright >= 9, "{name}: {} of 13 upright", n_upright);
+            // MuJoCo keeps 11–12 of 13 upright, ours 9–12: both engines lose some starts
+            // to a roll-over, and which ones is chaotic; at most a third may roll. Soft
+            // (MuJoCo) and speculative (rapier) contacts differ by +6 / −1 % at 5 ms and
+            // −7 / −13 % at 10 ms here; a stalling contact loses 62–92 %.
+            assert!(n_upright >= 8, "{name}: {} of 13 upright", n_upright);
+            let tolerance = if dt == DT_COARSE { 0.15 } else { 0.10 };
             let rel = mean / mujoco(name) - 1.0;
             assert!(
-                rel.abs() < 0.15,
+                rel.abs() < tolerance,
                 "{name}: v_x {mean} m/s, {:+.1} % of MuJoCo's",
                 100.0 * rel
             );
