@@ -120,6 +120,134 @@ pub fn state_message(env: &Go2wVecEnv, i: usize, t: f32, episode: usize, end: Op
     })
 }
 
+/// One `/locowm/state` message read back from a recording ([`read_states`]): the typed form
+/// of what [`state_message`] writes.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateRecord {
+    /// Seconds since the rollout started.
+    pub t: f32,
+    /// Episode index, from 0.
+    pub episode: usize,
+    /// `"terminated"` or `"time_out"` on an episode's last step.
+    pub episode_end: Option<String>,
+    /// The command (v_x, v_y, ω_z).
+    pub command: [f32; 3],
+    /// The step's reward.
+    pub reward: f32,
+    /// The base (root) state, world frame.
+    pub base: BaseRecord,
+    /// The 16 joints in [`JOINTS`] order.
+    pub joints: JointsRecord,
+    /// Each wheel's contact force, world frame, N (FR, FL, RR, RL).
+    pub wheel_contact_force: [[f32; 3]; 4],
+    /// The payload, where the trial carries one.
+    pub payload: Option<PayloadRecord>,
+}
+
+/// The base state of a [`StateRecord`].
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseRecord {
+    /// Position, m.
+    pub position: [f32; 3],
+    /// Orientation quaternion (x, y, z, w).
+    pub orientation_xyzw: [f32; 4],
+    /// Linear velocity, m/s.
+    pub linear_velocity: [f32; 3],
+    /// Angular velocity, rad/s.
+    pub angular_velocity: [f32; 3],
+    /// Linear acceleration, m/s².
+    pub linear_acceleration: [f32; 3],
+}
+
+/// The joint state of a [`StateRecord`].
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointsRecord {
+    /// The joint names; must be [`JOINTS`].
+    pub names: Vec<String>,
+    /// Positions, rad.
+    pub position: [f32; 16],
+    /// Velocities, rad/s.
+    pub velocity: [f32; 16],
+    /// The torques last applied, N·m.
+    pub torque: [f32; 16],
+}
+
+/// The payload of a [`StateRecord`].
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadRecord {
+    /// Position, m.
+    pub position: [f32; 3],
+    /// Orientation quaternion (x, y, z, w).
+    pub orientation_xyzw: [f32; 4],
+    /// Tipped over (the success criterion's failure).
+    pub tipped: bool,
+    /// Fell off the platform.
+    pub dropped: bool,
+}
+
+/// Every `/locowm/state` message of a recording (`eval --record`, `xtask rollout`), in order.
+/// A file that is not MCAP, a message that is not a state, a missing or mistyped field, joint
+/// names other than [`JOINTS`], or a non-finite number is an error naming the file, the message
+/// and the field.
+pub fn read_states(path: &Path) -> Result<Vec<StateRecord>, RecordError> {
+    let e = |r: String| RecordError {
+        path: path.to_path_buf(),
+        reason: r,
+    };
+    let bytes = std::fs::read(path).map_err(|x| e(x.to_string()))?;
+    let stream = mcap::MessageStream::new(&bytes).map_err(|x| e(format!("not readable MCAP: {x}")))?;
+    let mut out = Vec::new();
+    for (k, m) in stream.enumerate() {
+        let m = m.map_err(|x| e(format!("record {k}: not readable MCAP: {x}")))?;
+        if m.channel.topic != "/locowm/state" {
+            continue;
+        }
+        let n = out.len();
+        let mut de = serde_json::Deserializer::from_slice(&m.data);
+        let s: StateRecord = serde_path_to_error::deserialize(&mut de)
+            .map_err(|x| e(format!("state message {n}: field `{}`: {}", x.path(), x.inner())))?;
+        if s.joints.names.iter().map(String::as_str).ne(JOINTS.iter().copied()) {
+            return Err(e(format!(
+                "state message {n}: field `joints.names` is not locowm's joint order"
+            )));
+        }
+        let b = &s.base;
+        let groups: [(&str, &[f32]); 12] = [
+            ("t", std::slice::from_ref(&s.t)),
+            ("command", &s.command),
+            ("reward", std::slice::from_ref(&s.reward)),
+            ("base.position", &b.position),
+            ("base.orientation_xyzw", &b.orientation_xyzw),
+            ("base.linear_velocity", &b.linear_velocity),
+            ("base.angular_velocity", &b.angular_velocity),
+            ("base.linear_acceleration", &b.linear_acceleration),
+            ("joints.position", &s.joints.position),
+            ("joints.velocity", &s.joints.velocity),
+            ("joints.torque", &s.joints.torque),
+            ("wheel_contact_force", s.wheel_contact_force.as_flattened()),
+        ];
+        for (field, v) in groups {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(e(format!("state message {n}: field `{field}[{i}]` is not finite")));
+            }
+        }
+        if let Some(p) = &s.payload
+            && p.position.iter().chain(&p.orientation_xyzw).any(|x| !x.is_finite())
+        {
+            return Err(e(format!("state message {n}: field `payload` has a non-finite number")));
+        }
+        out.push(s);
+    }
+    if out.is_empty() {
+        return Err(e("no /locowm/state messages".into()));
+    }
+    Ok(out)
+}
+
 fn time(t: f64) -> Value {
     let ns = (t.max(0.0) * 1e9).round() as u64;
     json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})

@@ -803,6 +803,27 @@ fn issue_18_record_writes_foxglove_replays() {
             assert!((got - want.as_f64().unwrap()).abs() < 2e-6, "{axis}: {got} vs {want}");
         }
     }
+    // the typed reader gives back every state message, field for field
+    let typed = locowm_eval::record::read_states(&bridge).unwrap();
+    assert_eq!(typed.len(), states.len());
+    for (st, s) in states.iter().zip(&typed).step_by(41) {
+        let v = json(st);
+        assert_eq!(v["t"].as_f64().unwrap() as f32, s.t);
+        assert_eq!(v["joints"]["torque"][2].as_f64().unwrap() as f32, s.joints.torque[2]);
+        assert_eq!(
+            v["wheel_contact_force"][3][2].as_f64().unwrap() as f32,
+            s.wheel_contact_force[3][2]
+        );
+        assert_eq!(
+            v["base"]["orientation_xyzw"][3].as_f64().unwrap() as f32,
+            s.base.orientation_xyzw[3]
+        );
+        assert_eq!(
+            v["payload"]["tipped"].as_bool().unwrap(),
+            s.payload.as_ref().unwrap().tipped
+        );
+    }
+    assert!(typed.windows(2).all(|w| w[1].t > w[0].t), "in time order");
     if std::env::var("LOCOWM_PYTHON_TESTS").as_deref() == Ok("1") {
         let root_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         let python = std::env::var("LOCOWM_PYTHON").unwrap_or_else(|_| {
@@ -902,4 +923,87 @@ fn issue_18_table_snapshots() {
     snapshot("push.md", &push_markdown(&maps, &opts));
     snapshot("push.tex", &push_latex(&maps, &opts));
     snapshot("push.csv", &push_csv(&maps));
+}
+
+/// The recording reader against mutated files: each bad input is an error that names the file,
+/// the message and the field, never a panic or a default.
+#[test]
+fn read_states_rejects_mutated_recordings() {
+    use locowm_eval::record::{STATE_SCHEMA, read_states};
+    let dir = tempdir("read-states");
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let mut env = locowm_sim::Go2wVecEnv::new(locowm_sim::EnvConfig::default(), model, 1);
+    env.reset(5);
+    let good = locowm_eval::record::state_message(&env, 0, 0.02, 0, None, 0.5);
+    let write = |name: &str, msgs: &[serde_json::Value]| -> PathBuf {
+        let path = dir.join(name);
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+        let sid = w
+            .add_schema("locowm.Go2wState", "jsonschema", STATE_SCHEMA.as_bytes())
+            .unwrap();
+        let ch = w
+            .add_channel(sid, "/locowm/state", "json", &Default::default())
+            .unwrap();
+        for (k, m) in msgs.iter().enumerate() {
+            let data = serde_json::to_vec(m).unwrap();
+            let header = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: k as u32,
+                log_time: k as u64,
+                publish_time: k as u64,
+            };
+            w.write_to_known_channel(&header, &data).unwrap();
+        }
+        w.finish().unwrap();
+        path
+    };
+    let ok = write("ok.mcap", &[good.clone(), good.clone()]);
+    let read = read_states(&ok).unwrap();
+    assert_eq!(read.len(), 2);
+    assert_eq!(read[0].reward, 0.5);
+    assert_eq!(read[0].joints.position, env.joint_state(0).0);
+
+    let err = |path: &Path| read_states(path).unwrap_err().to_string();
+    let mut missing = good.clone();
+    missing["base"].as_object_mut().unwrap().remove("linear_velocity");
+    let e = err(&write("missing.mcap", &[good.clone(), missing]));
+    assert!(
+        e.contains("missing.mcap") && e.contains("state message 1") && e.contains("linear_velocity"),
+        "{e}"
+    );
+
+    let mut short = good.clone();
+    short["joints"]["torque"].as_array_mut().unwrap().pop();
+    let e = err(&write("short.mcap", &[short]));
+    assert!(e.contains("joints.torque"), "{e}");
+
+    let mut null = good.clone();
+    null["wheel_contact_force"][2][2] = serde_json::Value::Null; // what a NaN becomes in JSON
+    let e = err(&write("null.mcap", &[null]));
+    assert!(e.contains("wheel_contact_force"), "{e}");
+
+    let mut names = good.clone();
+    names["joints"]["names"][0] = "FL_hip_joint".into();
+    let e = err(&write("names.mcap", &[names]));
+    assert!(e.contains("joints.names"), "{e}");
+
+    let mut extra = good.clone();
+    extra["base"]["height"] = 0.4.into();
+    let e = err(&write("extra.mcap", &[extra]));
+    assert!(e.contains("height"), "{e}");
+
+    let e = err(&write("empty.mcap", &[]));
+    assert!(e.contains("no /locowm/state"), "{e}");
+
+    let bytes = std::fs::read(&ok).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let e = err(&cut);
+    assert!(e.contains("cut.mcap") && e.contains("not readable MCAP"), "{e}");
+    let text = dir.join("text.mcap");
+    std::fs::write(&text, "not a recording").unwrap();
+    let e = err(&text);
+    assert!(e.contains("text.mcap") && e.contains("not readable MCAP"), "{e}");
+    assert!(err(&dir.join("absent.mcap")).contains("absent.mcap"));
+    let _ = std::fs::remove_dir_all(&dir);
 }
