@@ -386,6 +386,10 @@ pub struct SuccessRow {
     pub timeouts: usize,
     /// Drops during the ramp, retried and excluded.
     pub ramp_drops: u32,
+    /// Counted trials off their lane inside the feature band ([`SuccessTrial::off_lane`]).
+    pub off_lane: usize,
+    /// Successes that stayed on their lane, % of counted trials.
+    pub on_lane_pct: f32,
 }
 
 /// Success rows in the paper's terrain order.
@@ -409,6 +413,11 @@ pub fn success_rows(r: &Report<SuccessTrial>) -> Vec<SuccessRow> {
             let pct = |(ok, n): (usize, usize)| if n == 0 { f32::NAN } else { 100.0 * ok as f32 / n as f32 };
             let (successes, counted) = of(None);
             let here = m.trials.iter().filter(|x| x.condition / 4 == t);
+            let counted_here = || here.clone().filter(|x| x.outcome != SuccessOutcome::Uncounted);
+            let off_lane = counted_here().filter(|x| x.off_lane()).count();
+            let on_lane_ok = counted_here()
+                .filter(|x| x.outcome == SuccessOutcome::Success && !x.off_lane())
+                .count();
             let count = |o: SuccessOutcome| {
                 m.trials
                     .iter()
@@ -425,6 +434,8 @@ pub fn success_rows(r: &Report<SuccessTrial>) -> Vec<SuccessRow> {
                 drops: count(SuccessOutcome::Drop),
                 timeouts: count(SuccessOutcome::Timeout),
                 ramp_drops: here.map(|x| x.ramp_drops).sum(),
+                off_lane,
+                on_lane_pct: pct((on_lane_ok, counted)),
             });
         }
     }
@@ -436,23 +447,25 @@ pub fn success_markdown(r: &Report<SuccessTrial>) -> String {
     let mut s = String::new();
     writeln!(
         s,
-        "Payload success: {} trial(s) per condition, seed {}, ramp {} s to {} m/s; success = 5 m with the payload above the base within 15 s; ramp drops retried and excluded.\n",
-        r.options.trials, r.options.seed, r.options.ramp_s, r.options.speed
+        "Payload success: {} trial(s) per condition, seed {}, ramp {} s to {} m/s; success = 5 m with the payload above the base within 15 s; ramp drops retried and excluded; off lane = the base more than {} m sideways from its spawn point inside the feature band (on the bridge its wheels no longer straddle the step), and on lane = the successes that stayed within it.\n",
+        r.options.trials, r.options.seed, r.options.ramp_s, r.options.speed, crate::protocol::OFF_LANE_M
     )
     .unwrap();
-    s.push_str("| Terrain | Method | 25 % | 50 % | 75 % | 100 % | all (%) | success / counted | drops | time-outs | ramp drops |\n");
-    s.push_str("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    s.push_str("| Terrain | Method | 25 % | 50 % | 75 % | 100 % | all (%) | on lane (%) | success / counted | off lane | drops | time-outs | ramp drops |\n");
+    s.push_str("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for row in success_rows(r) {
         let t: Vec<String> = row.tier_pct.iter().map(|&v| fmt_pct(v)).collect();
         writeln!(
             s,
-            "| {} | {} | {} | {} | {} / {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} / {} | {} | {} | {} | {} |",
             row.terrain,
             row.method,
             t.join(" | "),
             fmt_pct(row.all_pct),
+            fmt_pct(row.on_lane_pct),
             row.successes,
             row.counted,
+            row.off_lane,
             row.drops,
             row.timeouts,
             row.ramp_drops
@@ -492,7 +505,9 @@ pub fn success_latex(r: &Report<SuccessTrial>) -> String {
 
 /// CSV of the success suite: one line per (method, terrain, tier).
 pub fn success_csv(r: &Report<SuccessTrial>) -> String {
-    let mut s = String::from("method,terrain,tier,counted,successes,drops,timeouts,ramp_drops,success_pct\n");
+    let mut s = String::from(
+        "method,terrain,tier,counted,successes,drops,timeouts,ramp_drops,success_pct,off_lane,on_lane_successes\n",
+    );
     for m in &r.methods {
         for c in 0..crate::protocol::CONDITIONS {
             let (terrain, tier) = condition(c);
@@ -506,7 +521,17 @@ pub fn success_csv(r: &Report<SuccessTrial>) -> String {
             let n = ok + drops + to;
             let pct = if n == 0 { f32::NAN } else { 100.0 * ok as f32 / n as f32 };
             let rd: u32 = sel.iter().map(|x| x.ramp_drops).sum();
-            writeln!(s, "{},{terrain},{tier},{n},{ok},{drops},{to},{rd},{pct}", m.label).unwrap();
+            let counted = || sel.iter().filter(|x| x.outcome != SuccessOutcome::Uncounted);
+            let off = counted().filter(|x| x.off_lane()).count();
+            let on_ok = counted()
+                .filter(|x| x.outcome == SuccessOutcome::Success && !x.off_lane())
+                .count();
+            writeln!(
+                s,
+                "{},{terrain},{tier},{n},{ok},{drops},{to},{rd},{pct},{off},{on_ok}",
+                m.label
+            )
+            .unwrap();
         }
     }
     s

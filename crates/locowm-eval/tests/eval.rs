@@ -123,7 +123,57 @@ fn success_smoke_with_a_standing_robot() {
         assert_eq!(t.outcome, SuccessOutcome::Timeout, "{t:?}");
         assert_eq!(t.ramp_drops, 0);
         assert!(t.distance_m.abs() < 0.2, "{t:?}");
+        assert!(t.band_lateral_m.is_nan(), "never in the feature band: {t:?}");
     }
+}
+
+/// Legs held at q0; each side's wheel-speed action is its gain times the observed v_x command
+/// (1.0 ≈ 10 rad/s at 1 m/s), so the wheels follow the protocol's ramp and the payload stays on.
+struct Roll {
+    right: f32,
+    left: f32,
+}
+
+impl Controller for Roll {
+    fn obs_dim(&self) -> usize {
+        262
+    }
+    fn action_dim(&self) -> usize {
+        16
+    }
+    fn act(&mut self, obs: &[f32], _batch: usize, actions: &mut [f32]) {
+        use locowm_spec::obs::{COMMAND, frame};
+        let vx = frame(COMMAND, 3, locowm_spec::HISTORY - 1);
+        for (a, o) in actions.chunks_mut(16).zip(obs.chunks(262)) {
+            a.fill(0.0);
+            let (r, l) = (self.right * o[vx], self.left * o[vx]);
+            // JOINTS order: the wheels FR, FL, RR, RL last
+            a[12..16].copy_from_slice(&[r, l, r, l]);
+        }
+    }
+}
+
+/// The success track's lane measure: rolling straight, the base stays within a few cm of its
+/// spawn line inside the feature band; veering (left wheels 10 % faster, right 10 % slower) it
+/// strays past `OFF_LANE_M` and the trial is off its lane. Rough 25 % (condition 8) has the
+/// gentlest band.
+#[test]
+fn success_track_measures_straying_from_the_lane() {
+    use locowm_eval::protocol::OFF_LANE_M;
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let straight = run_success(
+        &mut Roll { right: 1.0, left: 1.0 },
+        model.clone(),
+        &one_trial(),
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let t = &straight[8];
+    assert_eq!(t.condition, 8);
+    assert!(t.band_lateral_m < 0.3 * OFF_LANE_M && !t.off_lane(), "{t:?}");
+    let veer = run_success(&mut Roll { right: 0.9, left: 1.1 }, model, &one_trial(), &mut |_, _| {}).unwrap();
+    let t = &veer[8];
+    assert!(t.band_lateral_m > OFF_LANE_M && t.off_lane(), "{t:?}");
 }
 
 #[test]
@@ -296,6 +346,7 @@ fn synthetic() -> (Report<LevelingTrial>, Report<SuccessTrial>) {
                 ramp_drops: (k % 2) as u32,
                 distance_m: 5.5,
                 fell: false,
+                band_lateral_m: if k % 4 == 3 { 0.3 } else { 0.05 },
             })
             .collect(),
     };
@@ -360,6 +411,18 @@ fn table_snapshots() {
     assert_eq!(rows[1].valid, 6);
     // success %: trials k with k % 3 != 0 among k ∈ {0,1,2,3,16,17,18,19} → 5 of 8
     assert!((a_slope.success_pct - 62.5).abs() < 1e-4);
+    // success, method A, slope: k ∈ {0,1,2,3,16,17,18,19}, outcome (k mod 5): S D S T D S T U →
+    // 7 counted, successes k = 0, 2, 17; off lane where k mod 4 = 3 → k = 3 (counted) and 19
+    // (uncounted): 1 off lane, and all 3 successes on it (3 of 7)
+    let srows = locowm_eval::report::success_rows(&suc);
+    let (sa, sb) = (&srows[0], &srows[1]);
+    assert_eq!((sa.method.as_str(), sa.terrain.as_str()), ("A", "Slope"));
+    assert_eq!((sa.counted, sa.successes, sa.off_lane), (7, 3, 1));
+    assert!((sa.on_lane_pct - 300.0 / 7.0).abs() < 1e-4);
+    // method B, slope (outcome (k + 1) mod 5): k = 0 D, 1 S, 2 T, 3 U, 16 S, 17 T, 18 U, 19 S →
+    // 6 counted, successes k = 1, 16, 19, and k = 19 is off lane: 2 of 6 on lane
+    assert_eq!((sb.counted, sb.successes, sb.off_lane), (6, 3, 1));
+    assert!((sb.on_lane_pct - 200.0 / 6.0).abs() < 1e-4);
     let tex = leveling_latex(&lev);
     assert!(tex.contains("C\\_\\&"), "method names are escaped");
     assert!(tex.contains("\\tb{"), "best values are marked");
@@ -1006,4 +1069,41 @@ fn read_states_rejects_mutated_recordings() {
     assert!(e.contains("text.mcap") && e.contains("not readable MCAP"), "{e}");
     assert!(err(&dir.join("absent.mcap")).contains("absent.mcap"));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `OFF_LANE_M` is half the wheel track at q0: each wheel link of a freshly reset robot sits that
+/// far sideways from the base, to 5 mm.
+#[test]
+fn off_lane_is_half_the_wheel_track() {
+    use locowm_eval::protocol::OFF_LANE_M;
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let cfg = locowm_sim::EnvConfig {
+        randomization: locowm_sim::Randomization::none(),
+        ..Default::default()
+    };
+    let mut env = locowm_sim::Go2wVecEnv::new(cfg, model, 1);
+    env.reset(1);
+    let w = env.world(0);
+    let mut poses = Vec::new();
+    w.link_poses(&mut poses);
+    let base = poses[w.links().iter().position(|l| l.parent.is_none()).unwrap()];
+    let wheels: Vec<f32> = w
+        .links()
+        .iter()
+        .zip(&poses)
+        .filter(|(l, _)| l.name.ends_with("_foot"))
+        .map(|(_, p)| (base.rotation.inverse() * (p.translation - base.translation)).y.abs())
+        .collect();
+    assert_eq!(
+        wheels.len(),
+        4,
+        "{:?}",
+        w.links().iter().map(|l| &l.name).collect::<Vec<_>>()
+    );
+    for y in wheels {
+        assert!(
+            (y - OFF_LANE_M).abs() < 0.005,
+            "wheel {y} m sideways, OFF_LANE_M {OFF_LANE_M}"
+        );
+    }
 }
