@@ -74,14 +74,15 @@ pub const SUCCESS_TIMEOUT_S: f32 = 15.0;
 pub(crate) const TIP_CHECK_FROM_STEP: usize = 10;
 /// A success-track environment gives up after this many drops during the ramp.
 pub const MAX_RAMP_RETRIES: u32 = 20;
-/// A success-track trial is off its lane when its base strays further than this sideways from
-/// its spawn point inside the feature band: half the wheel track at q0, rounded down (the
-/// URDF's hip and thigh offsets, 0.0465 + 0.0955 = 0.142 m; a test checks it against the
-/// model). On the
-/// one-sided bridge, whose edge runs along the lane's centre line, a base that far off has the
-/// wheels of one side on the other side's half: it no longer straddles the step, and beyond
-/// about twice this it has driven past the bridge. The paper's success rate does not look at
-/// this; the tables report it beside the rate (docs/decisions.md, "Success track: off lane").
+/// A success-track trial is off its lane when its base reaches the feature band more than this
+/// sideways from its spawn point: half the wheel track at q0, rounded down (the URDF's hip and
+/// thigh offsets, 0.0465 + 0.0955 = 0.142 m; a test checks it against the model). On the
+/// one-sided bridge, whose edge runs along the lane's centre line, a robot that far off arrives
+/// with the wheels of both sides on one half: it meets a full step or none, not the one-sided
+/// one. Measured at the band's start, so a robot that slides off the step inside the band (as
+/// the bridge's lateral load pushes it) still counts as on its lane. The paper's success rate
+/// does not look at this; the tables report it beside the rate (docs/decisions.md, "Success
+/// track: off lane").
 pub const OFF_LANE_M: f32 = 0.14;
 
 /// One terrain-leveling trial, measured over its gated steps.
@@ -142,17 +143,17 @@ pub struct SuccessTrial {
     pub distance_m: f32,
     /// The base or a hip touched the ground during the counted attempt.
     pub fell: bool,
-    /// Largest sideways offset of the base from its spawn point while it was inside the
-    /// success track's feature band, m; NaN where the attempt never reached the band. Above
-    /// [`OFF_LANE_M`] the trial is off its lane.
+    /// Sideways offset of the base from its spawn point when it first reached the success
+    /// track's feature band (2.0 m ahead), m; NaN where the attempt never reached it. Above
+    /// [`OFF_LANE_M`] the trial arrived off its lane.
     #[serde(default = "nan")]
-    pub band_lateral_m: f32,
+    pub entry_lateral_m: f32,
 }
 
 impl SuccessTrial {
-    /// Whether the base strayed more than [`OFF_LANE_M`] sideways inside the feature band.
+    /// Whether the base arrived at the feature band more than [`OFF_LANE_M`] sideways off.
     pub fn off_lane(&self) -> bool {
-        self.band_lateral_m > OFF_LANE_M
+        self.entry_lateral_m > OFF_LANE_M
     }
 }
 
@@ -449,7 +450,7 @@ pub fn run_success(
     let band = TerrainGrid::success_track()
         .feature_band
         .expect("the success track has a feature band");
-    let mut band_lateral = vec![f32::NAN; n];
+    let mut entry_lateral = vec![f32::NAN; n];
     let mut remaining = n;
     let mut step = 0;
     let mut rec =
@@ -471,9 +472,8 @@ pub fn run_success(
             fell[i] |= env.fallen(i);
             let k = env.base_kinematics(i);
             let distance = k.position[0] - env.origin(i)[0];
-            if (band.0..=band.1).contains(&distance) {
-                let dy = (k.position[1] - env.origin(i)[1]).abs();
-                band_lateral[i] = band_lateral[i].max(dy); // NaN.max(dy) = dy
+            if entry_lateral[i].is_nan() && distance >= band.0 {
+                entry_lateral[i] = (k.position[1] - env.origin(i)[1]).abs();
             }
             let above = env
                 .payload_status(i)
@@ -489,7 +489,7 @@ pub fn run_success(
                     Some(SuccessOutcome::Uncounted)
                 } else {
                     fell[i] = false;
-                    band_lateral[i] = f32::NAN;
+                    entry_lateral[i] = f32::NAN;
                     env.reset_env(i);
                     None
                 }
@@ -505,7 +505,7 @@ pub fn run_success(
                     ramp_drops: ramp_drops[i],
                     distance_m: distance,
                     fell: fell[i],
-                    band_lateral_m: band_lateral[i],
+                    entry_lateral_m: entry_lateral[i],
                 });
             }
             if result[i].is_some() {
@@ -526,7 +526,7 @@ pub fn run_success(
                 ramp_drops: ramp_drops[i],
                 distance_m: f32::NAN,
                 fell: fell[i],
-                band_lateral_m: band_lateral[i],
+                entry_lateral_m: entry_lateral[i],
             })
         })
         .collect())

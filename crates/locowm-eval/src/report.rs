@@ -386,9 +386,9 @@ pub struct SuccessRow {
     pub timeouts: usize,
     /// Drops during the ramp, retried and excluded.
     pub ramp_drops: u32,
-    /// Counted trials off their lane inside the feature band ([`SuccessTrial::off_lane`]).
+    /// Counted trials that reached the feature band off their lane ([`SuccessTrial::off_lane`]).
     pub off_lane: usize,
-    /// Successes that stayed on their lane, % of counted trials.
+    /// Successes that reached the band on their lane, % of counted trials.
     pub on_lane_pct: f32,
 }
 
@@ -447,7 +447,7 @@ pub fn success_markdown(r: &Report<SuccessTrial>) -> String {
     let mut s = String::new();
     writeln!(
         s,
-        "Payload success: {} trial(s) per condition, seed {}, ramp {} s to {} m/s; success = 5 m with the payload above the base within 15 s; ramp drops retried and excluded; off lane = the base more than {} m sideways from its spawn point inside the feature band (on the bridge its wheels no longer straddle the step), and on lane = the successes that stayed within it.\n",
+        "Payload success: {} trial(s) per condition, seed {}, ramp {} s to {} m/s; success = 5 m with the payload above the base within 15 s; ramp drops retried and excluded; off lane = the base more than {} m sideways from its spawn point when it reached the feature band (on the bridge it then meets a full step or none, not the one-sided one), and on lane = the successes that arrived within it.\n",
         r.options.trials, r.options.seed, r.options.ramp_s, r.options.speed, crate::protocol::OFF_LANE_M
     )
     .unwrap();

@@ -123,7 +123,7 @@ fn success_smoke_with_a_standing_robot() {
         assert_eq!(t.outcome, SuccessOutcome::Timeout, "{t:?}");
         assert_eq!(t.ramp_drops, 0);
         assert!(t.distance_m.abs() < 0.2, "{t:?}");
-        assert!(t.band_lateral_m.is_nan(), "never in the feature band: {t:?}");
+        assert!(t.entry_lateral_m.is_nan(), "never in the feature band: {t:?}");
     }
 }
 
@@ -153,10 +153,10 @@ impl Controller for Roll {
     }
 }
 
-/// The success track's lane measure: rolling straight, the base stays within a few cm of its
-/// spawn line inside the feature band; veering (left wheels 10 % faster, right 10 % slower) it
-/// strays past `OFF_LANE_M` and the trial is off its lane. Rough 25 % (condition 8) has the
-/// gentlest band.
+/// The success track's lane measure: rolling straight, the base reaches the feature band within
+/// a few cm of its spawn line; veering slowly (the left wheels at 0.65 of the straight drive's speed, the right at 0.35; the
+/// four stiff wheels skid, so it takes this much) it arrives
+/// past `OFF_LANE_M` and the trial is off its lane. Rough 25 % (condition 8).
 #[test]
 fn success_track_measures_straying_from_the_lane() {
     use locowm_eval::protocol::OFF_LANE_M;
@@ -170,10 +170,19 @@ fn success_track_measures_straying_from_the_lane() {
     .unwrap();
     let t = &straight[8];
     assert_eq!(t.condition, 8);
-    assert!(t.band_lateral_m < 0.3 * OFF_LANE_M && !t.off_lane(), "{t:?}");
-    let veer = run_success(&mut Roll { right: 0.9, left: 1.1 }, model, &one_trial(), &mut |_, _| {}).unwrap();
+    assert!(t.entry_lateral_m < 0.3 * OFF_LANE_M && !t.off_lane(), "{t:?}");
+    let veer = run_success(
+        &mut Roll {
+            right: 0.35,
+            left: 0.65,
+        },
+        model,
+        &one_trial(),
+        &mut |_, _| {},
+    )
+    .unwrap();
     let t = &veer[8];
-    assert!(t.band_lateral_m > OFF_LANE_M && t.off_lane(), "{t:?}");
+    assert!(t.entry_lateral_m > OFF_LANE_M && t.off_lane(), "{t:?}");
 }
 
 #[test]
@@ -346,7 +355,7 @@ fn synthetic() -> (Report<LevelingTrial>, Report<SuccessTrial>) {
                 ramp_drops: (k % 2) as u32,
                 distance_m: 5.5,
                 fell: false,
-                band_lateral_m: if k % 4 == 3 { 0.3 } else { 0.05 },
+                entry_lateral_m: if k % 4 == 3 { 0.3 } else { 0.05 },
             })
             .collect(),
     };
