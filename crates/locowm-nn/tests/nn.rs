@@ -465,8 +465,11 @@ fn issue_19_atomic_write_replaces_only_regular_files() {
     let e = atomic_write(&dir, b"x").unwrap_err().to_string();
     assert!(e.contains("aw-dir"), "{e}");
     assert!(dir.is_dir());
-    // a parent that is a file: the error names the path and nothing is left over
-    let file = tmp("aw-file");
+    // a parent that is a file: the error names the path and nothing is left over (in a
+    // directory of its own: the other tests write their files beside each other in parallel)
+    let own = tmp("aw-leftovers");
+    std::fs::create_dir_all(&own).unwrap();
+    let file = own.join("aw-file");
     atomic_write(&file, b"old").unwrap();
     atomic_write(&file, b"new").unwrap();
     assert_eq!(std::fs::read(&file).unwrap(), b"new");
