@@ -114,6 +114,21 @@ pub struct LevelingTrial {
     pub tipped_at_s: f32,
     /// The base or a hip touched the ground at some point.
     pub fell: bool,
+    /// Gated steps on which the base was more than [`OFF_LANE_M`] sideways from its lane's
+    /// centre line (its spawn point); `None` in results written before it was measured. On the
+    /// bridge lanes such a step's wheels no longer straddle the edge, so it measures a full step
+    /// or flat ground beside the edge rather than the one-sided bridge; the feature gate still
+    /// counts it, since the height scan reaches about 0.5 m to each side.
+    #[serde(default)]
+    pub off_lane_steps: Option<u32>,
+}
+
+impl LevelingTrial {
+    /// Fraction of the gated steps on the lane (`None` when not measured or nothing was gated).
+    pub fn on_lane_fraction(&self) -> Option<f32> {
+        let off = self.off_lane_steps?;
+        (self.gated_steps > 0).then(|| 1.0 - off as f32 / self.gated_steps as f32)
+    }
 }
 
 /// Outcome of one success-track trial.
@@ -326,6 +341,7 @@ fn run_drive(
     let mut acc = vec![[Running::default(); 5]; n]; // pitch, roll, a_z, v_z, e_track
     let mut slide_ref: Vec<Option<[f32; 2]>> = vec![None; n];
     let mut slide = vec![0.0f32; n];
+    let mut off_lane = vec![0u32; n];
     let (mut done, mut tip_now) = (vec![false; n], vec![false; n]);
     for step in 0..total {
         controller.act(env.observations().0, n, &mut actions);
@@ -362,6 +378,9 @@ fn run_drive(
             a[2].push(k.linear_acceleration[2]);
             a[3].push(k.linear_velocity[2]);
             a[4].push(k.linear_velocity_body[0] - cmd);
+            if (k.position[1] - env.origin(i)[1]).abs() > OFF_LANE_M {
+                off_lane[i] += 1;
+            }
             if !tipped[i]
                 && let Some(p) = env.payload_status(i)
             {
@@ -395,6 +414,7 @@ fn run_drive(
                 success: !tipped[i],
                 tipped_at_s: tipped_at[i],
                 fell: fell[i],
+                off_lane_steps: Some(off_lane[i]),
             }
         })
         .collect())

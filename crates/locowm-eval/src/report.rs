@@ -150,6 +150,14 @@ pub struct LevelingRow {
     pub success_pct: f32,
     /// Trials in which the base or a hip touched the ground, %.
     pub fell_pct: f32,
+    /// Gated steps on the lane ([`LevelingTrial::off_lane_steps`]), % of the gated steps
+    /// pooled over the valid trials; NaN when none was measured.
+    #[serde(default = "nan")]
+    pub on_lane_pct: f32,
+}
+
+fn nan() -> f32 {
+    f32::NAN
 }
 
 fn leveling_row(method: &str, terrain: usize, tier: Option<usize>, trials: &[LevelingTrial]) -> LevelingRow {
@@ -176,6 +184,19 @@ fn leveling_row(method: &str, terrain: usize, tier: Option<usize>, trials: &[Lev
             .collect(),
         success_pct: pct(&|t| t.success),
         fell_pct: pct(&|t| t.fell),
+        on_lane_pct: {
+            let measured: Vec<(u32, u32)> = valid
+                .iter()
+                .filter_map(|t| t.off_lane_steps.map(|off| (t.gated_steps, off)))
+                .collect();
+            let gated: u32 = measured.iter().map(|m| m.0).sum();
+            let off: u32 = measured.iter().map(|m| m.1).sum();
+            if gated == 0 {
+                f32::NAN
+            } else {
+                100.0 * (gated - off) as f32 / gated as f32
+            }
+        },
     }
 }
 
@@ -209,25 +230,26 @@ fn fmt_pct(v: f32) -> String {
 pub fn leveling_markdown(r: &Report<LevelingTrial>) -> String {
     let (terrain, cond) = leveling_rows(r);
     let mut s = String::new();
-    let head = "| Pitch RMS (°) | Pitch peak (°) | Roll RMS (°) | Roll peak (°) | \\|a_z\\| mean (m/s²) | \\|a_z\\| peak (m/s²) | \\|v_z\\| mean (m/s) | \\|v_z\\| peak (m/s) | e_track (m/s) | Succ (%) | Fell (%) | valid / trials |";
-    let rule = "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    let head = "| Pitch RMS (°) | Pitch peak (°) | Roll RMS (°) | Roll peak (°) | \\|a_z\\| mean (m/s²) | \\|a_z\\| peak (m/s²) | \\|v_z\\| mean (m/s) | \\|v_z\\| peak (m/s) | e_track (m/s) | Succ (%) | Fell (%) | On lane (%) | valid / trials |";
+    let rule = "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     let body = |s: &mut String, row: &LevelingRow, first: &str| {
         let m: Vec<String> = row.metrics.iter().take(9).map(fmt).collect();
         writeln!(
             s,
-            "| {first} | {} | {} | {} | {} | {} |",
+            "| {first} | {} | {} | {} | {} | {} | {} |",
             row.method,
             m.join(" | "),
             fmt_pct(row.success_pct),
             fmt_pct(row.fell_pct),
+            fmt_pct(row.on_lane_pct),
             format_args!("{} / {}", row.valid, row.trials)
         )
         .unwrap();
     };
     writeln!(
         s,
-        "Terrain leveling: {} trial(s) per condition, seed {}, ramp {} s to {} m/s, 15 s measured on feature-present steps.\n",
-        r.options.trials, r.options.seed, r.options.ramp_s, r.options.speed
+        "Terrain leveling: {} trial(s) per condition, seed {}, ramp {} s to {} m/s, 15 s measured on feature-present steps; on lane = the measured steps with the base within {} m sideways of its lane's centre line (on the bridge, its wheels straddle the edge).\n",
+        r.options.trials, r.options.seed, r.options.ramp_s, r.options.speed, crate::protocol::OFF_LANE_M
     )
     .unwrap();
     writeln!(s, "| Terrain | Method {head}").unwrap();
@@ -342,7 +364,7 @@ pub fn leveling_csv(r: &Report<LevelingTrial>) -> String {
     for c in LEVELING_COLUMNS {
         write!(s, ",{c}_mean,{c}_std").unwrap();
     }
-    s.push_str(",success_pct,fell_pct\n");
+    s.push_str(",success_pct,fell_pct,on_lane_pct\n");
     for row in terrain.iter().chain(&cond) {
         write!(
             s,
@@ -360,7 +382,7 @@ pub fn leveling_csv(r: &Report<LevelingTrial>) -> String {
                 None => s.push_str(",,"),
             }
         }
-        writeln!(s, ",{},{}", row.success_pct, row.fell_pct).unwrap();
+        writeln!(s, ",{},{},{}", row.success_pct, row.fell_pct, row.on_lane_pct).unwrap();
     }
     s
 }

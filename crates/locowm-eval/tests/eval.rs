@@ -185,6 +185,44 @@ fn success_track_measures_straying_from_the_lane() {
     assert!(t.entry_lateral_m > OFF_LANE_M && t.off_lane(), "{t:?}");
 }
 
+/// The leveling drive's lane measure, on flat ground where every step after the settle is
+/// measured: rolling straight, the base keeps to its spawn line for the whole window; veering as
+/// in the success-track test, it leaves it and most measured steps are off the lane. (On the
+/// evaluation lanes a stiff-legged roll wanders: the bumps and the Perlin tiles turn it, and the
+/// bridge pushes it off the edge, as every controller's trace there shows.)
+#[test]
+fn leveling_drive_measures_straying_from_the_lane() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let opts = EvalOptions {
+        trials: 1,
+        ..EvalOptions::default()
+    };
+    let straight = run_flat(
+        &mut Roll { right: 1.0, left: 1.0 },
+        model.clone(),
+        &opts,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let t = &straight[0];
+    // it holds its line within 0.14 m for most of the window, not all of it (627 of 750 steps
+    // when the bounds were set; a heading error of 0.5° is 0.14 m over the 16 m it drives)
+    assert!(t.gated_steps == 750 && t.on_lane_fraction().unwrap() > 0.75, "{t:?}");
+    let veer = run_flat(
+        &mut Roll {
+            right: 0.35,
+            left: 0.65,
+        },
+        model,
+        &opts,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let t = &veer[0];
+    // 110 of 750 on the lane when the bounds were set
+    assert!(t.gated_steps == 750 && t.on_lane_fraction().unwrap() < 0.25, "{t:?}");
+}
+
 #[test]
 fn mismatched_controllers_are_rejected() {
     struct Wrong;
@@ -334,6 +372,13 @@ fn synthetic() -> (Report<LevelingTrial>, Report<SuccessTrial>) {
                     success: k % 3 != 0,
                     tipped_at_s: f32::NAN,
                     fell: false,
+                    off_lane_steps: if label == "B" && c == 13 {
+                        None
+                    } else if k % 4 == 3 {
+                        Some(40)
+                    } else {
+                        Some(0)
+                    },
                 }
             })
             .collect(),
@@ -432,6 +477,23 @@ fn table_snapshots() {
     // 6 counted, successes k = 1, 16, 19, and k = 19 is off lane: 2 of 6 on lane
     assert_eq!((sb.counted, sb.successes, sb.off_lane), (6, 3, 1));
     assert!((sb.on_lane_pct - 200.0 / 6.0).abs() < 1e-4);
+    // on lane, bridge (conditions 12–15: k = 12–15, 28–31, 100 gated steps each): off lane
+    // 40 steps where k mod 4 = 3 (k = 15, 31) → A 720 of 800 on lane; B's condition 13 (k = 13,
+    // 29) was not measured and drops out → 520 of 600; A's bridge 100 % alone: 120 of 200
+    let (a_bridge, b_bridge) = (&rows[6], &rows[7]);
+    assert_eq!((a_bridge.terrain.as_str(), b_bridge.method.as_str()), ("Bridge", "B"));
+    assert!((a_bridge.on_lane_pct - 90.0).abs() < 1e-4, "{}", a_bridge.on_lane_pct);
+    assert!(
+        (b_bridge.on_lane_pct - 520.0 / 6.0).abs() < 1e-4,
+        "{}",
+        b_bridge.on_lane_pct
+    );
+    let (_, cond) = leveling_rows(&lev);
+    let a_bridge_100 = cond
+        .iter()
+        .find(|r| r.method == "A" && r.terrain == "Bridge" && r.tier == Some(100))
+        .unwrap();
+    assert!((a_bridge_100.on_lane_pct - 60.0).abs() < 1e-4);
     let tex = leveling_latex(&lev);
     assert!(tex.contains("C\\_\\&"), "method names are escaped");
     assert!(tex.contains("\\tb{"), "best values are marked");

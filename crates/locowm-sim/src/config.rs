@@ -34,6 +34,10 @@ pub enum TerrainChoice {
     SuccessTrack,
     /// The transport (Stage-2) training grid with speed bumps (reference §9.3).
     Transport,
+    /// A diagnostic, not the paper's: the stage-1 grid with a quarter of its columns
+    /// one-sided steps (0 … 0.25 m × difficulty). It asks whether a base policy in this
+    /// simulator can learn to stay up astride the evaluation bridge when it trains on one.
+    Stage1Bridge,
 }
 
 /// Domain randomisation switches (reference §10). Each is on in training by default.

@@ -288,6 +288,7 @@ impl Go2wVecEnv {
             TerrainChoice::EvalLanes => TerrainGrid::eval_lanes(),
             TerrainChoice::SuccessTrack => TerrainGrid::success_track(),
             TerrainChoice::Transport => TerrainGrid::transport(),
+            TerrainChoice::Stage1Bridge => TerrainGrid::stage1_bridge(),
         };
         let map = grid.build();
         let ground = Ground::from_heightmap(&map);

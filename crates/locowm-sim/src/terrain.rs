@@ -500,6 +500,19 @@ impl TerrainGrid {
         }
     }
 
+    /// A diagnostic grid, not the paper's (which has no step in training, reference §9.2):
+    /// the stage-1 grid with columns 0–4 flat, 5–9 Perlin, 10–14 random and 15–19 the
+    /// evaluation's one-sided bridge at the tile's difficulty (a 0 … 0.25 m step along the
+    /// tile's centre line, so every spawn straddles it).
+    pub fn stage1_bridge() -> Self {
+        let g = Self::stage1();
+        let mut columns = vec![g.columns[0]; 5];
+        columns.extend([g.columns[7]; 5]);
+        columns.extend([g.columns[14]; 5]);
+        columns.extend([TileKind::Bridge; 5]);
+        Self { columns, ..g }
+    }
+
     /// One row of rough tiles at full difficulty: 4 Perlin then 4 random-uniform columns.
     pub fn rough() -> Self {
         let g = Self::stage1();
@@ -974,6 +987,29 @@ mod tests {
         assert!((mean - 0.5).abs() < 0.1, "mean offset {mean}");
         assert!(u.iter().filter(|&&v| v < 0.25).count() > 20 && u.iter().filter(|&&v| v > 0.75).count() > 20);
         assert_eq!(TerrainGrid::rough().difficulty(0, 3), 1.0);
+    }
+
+    #[test]
+    fn stage1_bridge_diagnostic_grid_steps_with_the_row() {
+        let g = TerrainGrid::stage1_bridge();
+        assert_eq!(g.columns.len(), 20);
+        assert!(g.columns[..5].iter().all(|k| *k == TileKind::Flat));
+        assert!(g.columns[15..].iter().all(|k| *k == TileKind::Bridge));
+        let m = g.build();
+        for row in [0, 4, 9] {
+            let col = 17;
+            let (cx, cy) = g.tile_centre(row, col);
+            let d = g.difficulty(row, col);
+            let top = (0.25 * d / 0.005).round() * 0.005;
+            // raised on the +y side of the centre line, level with the ground on the other
+            assert!((m.height_at(cx + 1.0, cy + 1.0) - top).abs() < 1e-6, "row {row}: {top}");
+            assert_eq!(m.height_at(cx + 1.0, cy - 1.0), 0.0, "row {row}");
+            // a wall where the step is steeper than the threshold over one spacing
+            assert_eq!(g.is_wall(TileKind::Bridge, d), top > 0.075 + 1e-6, "row {row}: {top}");
+        }
+        // the other columns are the stage-1 kinds
+        assert_eq!(g.columns[7], TerrainGrid::stage1().columns[7]);
+        assert_eq!(g.columns[12], TerrainGrid::stage1().columns[14]);
     }
 
     #[test]

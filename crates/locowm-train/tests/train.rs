@@ -789,3 +789,37 @@ fn issue_21_wmqp_checkpoints_load_and_refuse_bad_settings() {
     assert!(!root.join("wmqp.new").exists() && !root.join("wmqp.old").exists());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Every profile under `configs/` loads with its stage's loader (unknown fields and values are
+/// errors there), so a profile the docs name cannot rot unnoticed; the diagnostic grids among
+/// them select the terrain they say.
+#[test]
+fn every_config_in_configs_loads() {
+    let dir = locowm_sim::workspace_root().0.join("configs");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if !name.ends_with(".toml") {
+            continue;
+        }
+        let loaded = if name.starts_with("stage1-") || name.starts_with("e2e-") {
+            Profile::from_toml_file(&path).map(|p| {
+                if name.starts_with("stage1-diag-bridge") {
+                    assert_eq!(p.env.terrain, TerrainChoice::Stage1Bridge, "{name}");
+                }
+            })
+        } else if name.starts_with("stage2-") {
+            Stage2Profile::from_toml_file(&path).map(|_| ())
+        } else if name == "wmqp.toml" {
+            locowm_train::wmqp::WmQpConfig::from_toml_file(&path)
+                .map(|_| ())
+                .map_err(|e| e.into())
+        } else {
+            panic!("{name}: no loader for this profile; name it stage1-, stage2-, e2e- or wmqp")
+        };
+        loaded.unwrap_or_else(|e| panic!("{name}: {e}"));
+        seen += 1;
+    }
+    assert!(seen >= 15, "{seen} profiles");
+}
