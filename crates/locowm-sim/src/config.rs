@@ -38,6 +38,11 @@ pub enum TerrainChoice {
     /// one-sided steps (0 … 0.25 m × difficulty). It asks whether a base policy in this
     /// simulator can learn to stay up astride the evaluation bridge when it trains on one.
     Stage1Bridge,
+    /// A diagnostic, not the paper's: the stage-1 grid's 200 tiles all the evaluation's
+    /// one-sided bridge at the 50 % tier (a 0.125 m step) and no terrain curriculum. It asks
+    /// whether a base policy here can learn to stay up astride that step when it trains on
+    /// nothing else.
+    BridgeDrill,
 }
 
 /// Domain randomisation switches (reference §10). Each is on in training by default.

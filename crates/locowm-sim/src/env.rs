@@ -289,6 +289,7 @@ impl Go2wVecEnv {
             TerrainChoice::SuccessTrack => TerrainGrid::success_track(),
             TerrainChoice::Transport => TerrainGrid::transport(),
             TerrainChoice::Stage1Bridge => TerrainGrid::stage1_bridge(),
+            TerrainChoice::BridgeDrill => TerrainGrid::bridge_drill(),
         };
         let map = grid.build();
         let ground = Ground::from_heightmap(&map);

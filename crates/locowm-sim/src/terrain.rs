@@ -513,6 +513,18 @@ impl TerrainGrid {
         Self { columns, ..g }
     }
 
+    /// A diagnostic grid, not the paper's: the stage-1 layout (10 rows × 20 columns of 8 m
+    /// tiles) with every tile the evaluation's one-sided bridge at the 50 % tier, fixed per
+    /// column, so no terrain curriculum moves it (see [`TerrainGrid::column_tier`]).
+    pub fn bridge_drill() -> Self {
+        let g = Self::stage1();
+        Self {
+            columns: vec![TileKind::Bridge; 20],
+            column_tier: Some(vec![0.5; 20]),
+            ..g
+        }
+    }
+
     /// One row of rough tiles at full difficulty: 4 Perlin then 4 random-uniform columns.
     pub fn rough() -> Self {
         let g = Self::stage1();
@@ -1006,6 +1018,15 @@ mod tests {
             assert_eq!(m.height_at(cx + 1.0, cy - 1.0), 0.0, "row {row}");
             // a wall where the step is steeper than the threshold over one spacing
             assert_eq!(g.is_wall(TileKind::Bridge, d), top > 0.075 + 1e-6, "row {row}: {top}");
+        }
+        // the drill: every tile a 0.125 m wall at the tile's centre line, whatever its row
+        let drill = TerrainGrid::bridge_drill();
+        let dm = drill.build();
+        for (row, col) in [(0, 0), (9, 19), (4, 7)] {
+            let (cx, cy) = drill.tile_centre(row, col);
+            assert_eq!(drill.tier(row, col), 0.5);
+            assert!((dm.height_at(cx, cy + 0.5) - 0.125).abs() < 1e-6, "({row}, {col})");
+            assert_eq!(dm.height_at(cx, cy - 0.5), 0.0, "({row}, {col})");
         }
         // the other columns are the stage-1 kinds
         assert_eq!(g.columns[7], TerrainGrid::stage1().columns[7]);

@@ -805,8 +805,11 @@ fn every_config_in_configs_loads() {
         }
         let loaded = if name.starts_with("stage1-") || name.starts_with("e2e-") {
             Profile::from_toml_file(&path).map(|p| {
-                if name.starts_with("stage1-diag-bridge") {
+                if name == "stage1-diag-bridge.toml" {
                     assert_eq!(p.env.terrain, TerrainChoice::Stage1Bridge, "{name}");
+                }
+                if name == "stage1-diag-bridge50.toml" {
+                    assert_eq!(p.env.terrain, TerrainChoice::BridgeDrill, "{name}");
                 }
             })
         } else if name.starts_with("stage2-") {
