@@ -185,12 +185,10 @@ fn leveling_row(method: &str, terrain: usize, tier: Option<usize>, trials: &[Lev
         success_pct: pct(&|t| t.success),
         fell_pct: pct(&|t| t.fell),
         on_lane_pct: {
-            let measured: Vec<(u32, u32)> = valid
+            let (gated, off) = valid
                 .iter()
-                .filter_map(|t| t.off_lane_steps.map(|off| (t.gated_steps, off)))
-                .collect();
-            let gated: u32 = measured.iter().map(|m| m.0).sum();
-            let off: u32 = measured.iter().map(|m| m.1).sum();
+                .filter_map(|t| Some((t.gated_steps, t.off_lane_steps?)))
+                .fold((0u32, 0u32), |(g, o), (a, b)| (g + a, o + b));
             if gated == 0 {
                 f32::NAN
             } else {

@@ -815,9 +815,7 @@ fn every_config_in_configs_loads() {
         } else if name.starts_with("stage2-") {
             Stage2Profile::from_toml_file(&path).map(|_| ())
         } else if name == "wmqp.toml" {
-            locowm_train::wmqp::WmQpConfig::from_toml_file(&path)
-                .map(|_| ())
-                .map_err(|e| e.into())
+            locowm_train::wmqp::WmQpConfig::from_toml_file(&path).map(|_| ())
         } else {
             panic!("{name}: no loader for this profile; name it stage1-, stage2-, e2e- or wmqp")
         };
