@@ -186,17 +186,14 @@ fn success_track_measures_straying_from_the_lane() {
 }
 
 /// The leveling drive's lane measure, on flat ground where every step after the settle is
-/// measured: rolling straight, the base keeps to its spawn line for the whole window; veering as
+/// measured: rolling straight, the base keeps to its spawn line for most of the window; veering as
 /// in the success-track test, it leaves it and most measured steps are off the lane. (On the
 /// evaluation lanes a stiff-legged roll wanders: the bumps and the Perlin tiles turn it, and the
 /// bridge pushes it off the edge, as every controller's trace there shows.)
 #[test]
 fn leveling_drive_measures_straying_from_the_lane() {
     let model = RobotModel::load(&default_urdf()).unwrap();
-    let opts = EvalOptions {
-        trials: 1,
-        ..EvalOptions::default()
-    };
+    let opts = one_trial();
     let straight = run_flat(
         &mut Roll { right: 1.0, left: 1.0 },
         model.clone(),
