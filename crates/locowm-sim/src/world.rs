@@ -621,6 +621,13 @@ impl World {
         }
     }
 
+    /// Whether the last physics step solved the robot's constraint rows with the vendored
+    /// rapier's tree-sparse mass-matrix inverse (vendor/rapier3d/LOCOWM-PATCH.md) rather than
+    /// its dense LU fallback: a speed property, checked by the tests.
+    pub fn uses_tree_mass_solver(&self) -> bool {
+        self.multibody().uses_tree_mass_solver()
+    }
+
     fn multibody(&self) -> &Multibody {
         self.multibody_joints.get_multibody(self.mb).unwrap()
     }

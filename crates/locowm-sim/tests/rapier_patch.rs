@@ -1,8 +1,12 @@
-//! The vendored rapier's sparse mass-matrix products (vendor/rapier3d/LOCOWM-PATCH.md) against
-//! nalgebra's dense `quadform` and `gemm_tr`, bit for bit, on Jacobians shaped like the Go2-W's:
-//! 22 DoFs (6 for the floating base, 4 per leg), each link's columns zero outside its ancestors'.
+//! The vendored rapier's patches (vendor/rapier3d/LOCOWM-PATCH.md) on matrices shaped like the
+//! Go2-W's: 22 DoFs (6 for the floating base, 4 per leg), each link's Jacobian columns zero
+//! outside its ancestors'. The sparse mass-matrix products against nalgebra's dense `quadform`
+//! and `gemm_tr`, bit for bit; the tree-sparse mass-matrix inverse against hand-computed values
+//! and a double-precision dense solve.
 
-use rapier3d::locowm_patch::{nonzero_columns, sparse_gemm_tr, sparse_quadform};
+use locowm_sim::terrain::TerrainGrid;
+use locowm_sim::{Actuation, EnvConfig, Ground, RobotModel, World, default_urdf};
+use rapier3d::locowm_patch::{TreeLdl, nonzero_columns, sparse_gemm_tr, sparse_quadform};
 use rapier3d::math::Jacobian;
 use rapier3d::na::{DMatrix, SMatrix};
 
@@ -105,4 +109,174 @@ fn nonzero_columns_counts_nan_and_skips_both_zeros() {
     let mut out = vec![99];
     nonzero_columns(&j, &mut out);
     assert_eq!(out, vec![2, 4]);
+}
+
+const NONE: usize = TreeLdl::NONE;
+
+/// The Go2-W's DoF tree: the base's six DoFs in a chain, then per leg hip, thigh, calf and
+/// wheel, the hip's parent the base's last DoF (the ordering of [`link_supports`]).
+fn go2w_dof_parents() -> Vec<usize> {
+    let mut p = vec![NONE, 0, 1, 2, 3, 4];
+    for leg in 0..4 {
+        p.push(5);
+        for d in 1..4 {
+            p.push(6 + 4 * leg + d - 1);
+        }
+    }
+    p
+}
+
+/// A mass matrix as `update_mass_matrix` forms it: the 17 links' `Jᵀ M J` over their supports,
+/// plus the armature and `dt · damping` on the diagonal.
+fn go2w_mass_matrix(rng: &mut Lcg) -> DMatrix<f32> {
+    let mut h = DMatrix::<f32>::zeros(NDOFS, NDOFS);
+    let mut support = Vec::new();
+    for link in link_supports() {
+        let j = jacobian(rng, &link);
+        nonzero_columns(&j, &mut support);
+        sparse_quadform(&mut h, &spd6(rng), &j, &support);
+    }
+    for k in 6..NDOFS {
+        h[(k, k)] += 0.01 + 0.005 * 0.5;
+    }
+    h
+}
+
+/// `h⁻¹ · b` in double precision by Gaussian elimination with partial pivoting.
+fn dense_solve_f64(h: &DMatrix<f32>, b: &[f32]) -> Vec<f64> {
+    let n = b.len();
+    let mut a: Vec<Vec<f64>> = (0..n)
+        .map(|r| (0..n).map(|c| h[(r, c)] as f64).chain([b[r] as f64]).collect())
+        .collect();
+    for c in 0..n {
+        let p = (c..n).max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs())).unwrap();
+        a.swap(c, p);
+        for r in c + 1..n {
+            let f = a[r][c] / a[c][c];
+            for k in c..=n {
+                a[r][k] -= f * a[c][k];
+            }
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r][k] * x[k]).sum();
+        x[r] = (a[r][n] - s) / a[r][r];
+    }
+    x
+}
+
+#[test]
+fn tree_ldl_solves_a_hand_computed_three_dof_tree() {
+    // DoF 0 the root, 1 and 2 its children (siblings do not couple):
+    // H = [[4, 2, 2], [2, 3, 0], [2, 0, 5]], det 28, H⁻¹ = [[15, −10, −6], [−10, 16, 4], [−6, 4, 8]] / 28.
+    let h = DMatrix::<f32>::from_row_slice(3, 3, &[4.0, 2.0, 2.0, 2.0, 3.0, 0.0, 2.0, 0.0, 5.0]);
+    let mut t = TreeLdl::default();
+    assert!(t.set_tree(&[NONE, 0, 0]));
+    assert!(t.factorize(&h));
+    assert!(t.is_active());
+    let inv = [[15.0, -10.0, -6.0], [-10.0, 16.0, 4.0], [-6.0, 4.0, 8.0]];
+    let mut b = DMatrix::<f32>::identity(3, 3);
+    t.solve_mut(&mut b);
+    for r in 0..3 {
+        for c in 0..3 {
+            assert!(
+                (b[(r, c)] - inv[r][c] / 28.0).abs() < 1e-6,
+                "H⁻¹[{r}][{c}] = {}",
+                b[(r, c)]
+            );
+        }
+    }
+    // H x = (1, 2, 3) → x = (−23, 34, 26) / 28
+    let mut x = rapier3d::na::DVector::from_vec(vec![1.0f32, 2.0, 3.0]);
+    t.solve_mut(&mut x);
+    for (got, want) in x.iter().zip([-23.0f32, 34.0, 26.0]) {
+        assert!((got - want / 28.0).abs() < 1e-6, "{got} vs {}", want / 28.0);
+    }
+}
+
+#[test]
+fn tree_ldl_matches_a_double_precision_solve_on_go2w_shaped_mass_matrices() {
+    let mut rng = Lcg(11);
+    let mut t = TreeLdl::default();
+    assert!(t.set_tree(&go2w_dof_parents()));
+    let supports = link_supports();
+    let mut worst = 0.0f64;
+    for round in 0..20 {
+        let h = go2w_mass_matrix(&mut rng);
+        assert!(
+            t.factorize(&h),
+            "round {round}: a positive definite tree-shaped matrix factorises"
+        );
+        // right-hand sides as the solver builds them: a unit vector (a joint motor or limit
+        // row) and a link's Jᵀ·f (a contact row), zero outside the link's support
+        for (case, support) in [vec![6 + (round % 16)], supports[round % supports.len()].clone()]
+            .iter()
+            .enumerate()
+        {
+            let mut b = vec![0.0f32; NDOFS];
+            for &c in support {
+                b[c] = if case == 0 { 1.0 } else { rng.next() * 3.0 };
+            }
+            let want = dense_solve_f64(&h, &b);
+            let mut x = rapier3d::na::DVector::from_vec(b.clone());
+            t.solve_mut(&mut x);
+            let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let err = x
+                .iter()
+                .zip(&want)
+                .fold(0.0f64, |m, (g, w)| m.max((*g as f64 - w).abs()));
+            worst = worst.max(err / scale);
+            assert!(
+                err <= 1e-4 * scale,
+                "round {round} case {case}: error {err} against scale {scale}"
+            );
+        }
+    }
+    assert!(worst > 0.0, "an f32 solve is not exact: the comparison is live");
+}
+
+#[test]
+fn tree_ldl_refuses_what_it_cannot_factorise() {
+    let mut t = TreeLdl::default();
+    assert!(!t.set_tree(&[1, NONE]), "a parent after its child");
+    assert!(!t.set_tree(&vec![NONE; 65]), "more DoFs than the ancestor masks hold");
+    assert!(t.set_tree(&go2w_dof_parents()));
+    let h = go2w_mass_matrix(&mut Lcg(3));
+    assert!(t.factorize(&h));
+    // two legs coupled: off the tree's pattern, in either triangle
+    for (r, c) in [(10, 6), (6, 10)] {
+        let mut bad = h.clone();
+        bad[(r, c)] = 1e-3;
+        assert!(!t.factorize(&bad), "entry ({r}, {c}) off the pattern");
+        assert!(!t.is_active());
+    }
+    let mut bad = h.clone();
+    bad[(21, 21)] = -1.0;
+    assert!(!t.factorize(&bad), "a non-positive pivot");
+    let mut bad = h.clone();
+    bad[(3, 3)] = f32::NAN;
+    assert!(!t.factorize(&bad), "a NaN pivot");
+    assert!(!t.factorize(&DMatrix::<f32>::identity(21, 21)), "the wrong size");
+    assert!(t.factorize(&h) && t.is_active(), "and it recovers");
+}
+
+#[test]
+fn the_go2w_multibody_steps_on_the_tree_mass_solver() {
+    let model = RobotModel::load(&default_urdf()).unwrap();
+    let ground = Ground::from_heightmap(&TerrainGrid::flat().build());
+    let mut w = World::new(
+        &model,
+        &ground,
+        &EnvConfig::default().physics(),
+        Actuation::default(),
+        0.45,
+    );
+    for _ in 0..10 {
+        w.step();
+        assert!(
+            w.uses_tree_mass_solver(),
+            "the Go2-W's mass matrix falls back to the dense LU"
+        );
+    }
 }
