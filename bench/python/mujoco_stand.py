@@ -3,17 +3,34 @@ with the same gains, limits and time step as locowm-sim. Prints base pose and hi
 time, to compare with `cargo test -p locowm-sim --test physics stand_still_long -- --nocapture`.
 
 usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m] [wheel_step_rad_s] [spawn_z_m]
+       [--payload] [--urdf-mass] [--every S]
 
 With a bridge height, the +y half of the ground is raised by it (the one-sided bridge of the
 evaluation lanes) and the robot is dropped straddling the edge from spawn_z_m above the bridge.
 With a wheel step, the wheel targets jump from 0 to it at t = 1 s through locowm-sim's 15 Hz
 first-order filter (α = 0.84816 per 20 ms control step), as `scenarios/drive-flat.toml` does.
 The base starts spawn_z_m (default 0.4975) above the ground, or above the bridge's top.
+
+--payload puts locowm-sim's default payload on the platform: a free 0.5 kg cylinder, radius 0.032 m,
+height 0.16 m, its centre 0.148 m above the base origin (PLATFORM_TOP_Z + height / 2 + 1 mm).
+--urdf-mass turns off MuJoCo's mass from geoms for links without <inertial> (the calflower links:
+47 g a leg), so the robot weighs the URDF's 19.806 kg as in locowm-sim (it cannot be combined with
+--payload: MuJoCo then refuses the payload's massless free body). --every S prints every S seconds.
 """
 import sys
 import numpy as np
 import mujoco
 
+flags = [a for a in sys.argv[1:] if a.startswith("--")]
+every = None
+if "--every" in sys.argv:
+    i = sys.argv.index("--every")
+    every = float(sys.argv[i + 1])
+    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
+sys.argv = [a for a in sys.argv if not a.startswith("--")]
+payload = "--payload" in flags
+if payload and "--urdf-mass" in flags:
+    sys.exit("--payload and --urdf-mass cannot be combined")
 urdf = sys.argv[1] if len(sys.argv) > 1 else "assets/go2w.urdf"
 seconds = float(sys.argv[2]) if len(sys.argv) > 2 else 15.0
 bridge = float(sys.argv[3]) if len(sys.argv) > 3 else 0.0
@@ -22,6 +39,8 @@ spawn_z = float(sys.argv[5]) if len(sys.argv) > 5 else 0.4975
 spec = mujoco.MjSpec.from_file(urdf)
 spec.option.timestep = 0.005
 spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+if "--urdf-mass" in flags:
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
 base = spec.worldbody.first_body()
 base.add_freejoint()
 spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[50, 50, 0.1], friction=[1.0, 0.005, 0.0001])
@@ -40,11 +59,20 @@ for k, j in enumerate(joints):
     a.gainprm = [gain] + [0.0] * 9
     a.biasprm = [0.0, -kp, -kd] + [0.0] * 7
     a.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+if payload:
+    pb = spec.worldbody.add_body(name="payload", pos=[0, 0, spawn_z + bridge + 0.067 + 0.08 + 0.001])
+    pb.add_freejoint()
+    pb.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.032, 0.08, 0], mass=0.5,
+                friction=[1.0, 0.005, 0.0001])
 m = spec.compile()
 # no self-collision, as in locowm-sim: robot geoms collide with the floor only
 ground = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
 for g in range(m.ngeom):
     m.geom_contype[g], m.geom_conaffinity[g] = (0, 1) if g in ground else (1, 0)
+if payload:  # the payload touches the robot (its platform) and the ground
+    for g in range(m.ngeom):
+        if m.geom_bodyid[g] == m.body("payload").id:
+            m.geom_contype[g], m.geom_conaffinity[g] = 1, 1
 d = mujoco.MjData(m)
 d.qpos[2] = spawn_z + bridge
 for k, j in enumerate(joints):
@@ -57,7 +85,9 @@ steps = int(seconds / 0.005)
 for s in range(steps + 1):
     if s % 4 == 0 and s * 0.005 >= 1.0:
         d.ctrl[12:] = 0.84816 * wheel_step + (1 - 0.84816) * d.ctrl[12:]
-    if s % (300 if bridge == 0 and wheel_step == 0 else 20 if wheel_step == 0 else 200) == 0:
+    period = (300 if bridge == 0 and wheel_step == 0 else 20 if wheel_step == 0 else 200) if every is None \
+        else max(1, round(every / 0.005))
+    if s % period == 0:
         w, x, y, z = d.qpos[3:7]
         pitch = np.degrees(np.arcsin(np.clip(2 * (w * y - z * x), -1, 1)))
         roll = np.degrees(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))

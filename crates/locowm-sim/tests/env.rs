@@ -478,9 +478,16 @@ fn wheel_step(cfg: EnvConfig) -> (f32, f32, f32) {
     (pitch2, pitch4, rear_hip3)
 }
 
-/// Issue 22: MuJoCo 4 on the same URDF, gains and action path (`bench/python/mujoco_sim.py`'s
-/// scene, the drive-flat script) pitches −27.6° at 2 s and −30.7° at 4 s, rear hips ±0.20 rad at
-/// 3 s. Both steppings stay within 3° and 0.05 rad of it; the 5 ms one is the default.
+/// Issue 22: MuJoCo 4 on the same URDF, gains and wheel-step path (`bench/python/mujoco_stand.py
+/// assets/go2w.urdf 4 0 10`, the drive-flat scenario's step) pitches −27.6° at 2 s and −30.7° at
+/// 4 s, rear hips ±0.20 rad at 3 s. Both steppings stay within 3° and 0.05 rad of it; the 5 ms one
+/// is the default.
+///
+/// Known gap (docs/results.md, session 32): that MuJoCo scene has no payload, and this check runs
+/// ours with it. MuJoCo rears up and stays reared with or without a 0.5 kg payload; ours does so
+/// with it, but without it comes back onto its front wheels by 2.5 s. The scenario sits near a
+/// branch between the two, so this check guards the payload case only, and its hip sample at 3 s
+/// moves with the splay's onset (0.184 rad before session 32's solver, 0.152 after).
 #[test]
 fn issue_22_the_wheel_step_agrees_with_mujoco_at_both_steppings() {
     for (name, cfg) in [
