@@ -3,12 +3,13 @@ with the same gains, limits and time step as locowm-sim. Prints base pose and hi
 time, to compare with `cargo test -p locowm-sim --test physics stand_still_long -- --nocapture`.
 
 usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m] [wheel_step_rad_s] [spawn_z_m]
-       [--payload] [--urdf-mass] [--every S]
+       [--payload] [--urdf-mass] [--every S] [--step-at S]
 
 With a bridge height, the +y half of the ground is raised by it (the one-sided bridge of the
 evaluation lanes) and the robot is dropped straddling the edge from spawn_z_m above the bridge.
 With a wheel step, the wheel targets jump from 0 to it at t = 1 s through locowm-sim's 15 Hz
-first-order filter (α = 0.84816 per 20 ms control step), as `scenarios/drive-flat.toml` does.
+first-order filter (α = 0.84816 per 20 ms control step), as `scenarios/drive-flat.toml` does;
+--step-at S moves the step to t = S s (the robot has settled from its drop by about 2 s).
 The base starts spawn_z_m (default 0.4975) above the ground, or above the bridge's top.
 
 --payload puts locowm-sim's default payload on the platform: a free 0.5 kg cylinder, radius 0.032 m,
@@ -26,6 +27,11 @@ every = None
 if "--every" in sys.argv:
     i = sys.argv.index("--every")
     every = float(sys.argv[i + 1])
+    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
+step_at = 1.0
+if "--step-at" in sys.argv:
+    i = sys.argv.index("--step-at")
+    step_at = float(sys.argv[i + 1])
     sys.argv = sys.argv[:i] + sys.argv[i + 2:]
 sys.argv = [a for a in sys.argv if not a.startswith("--")]
 payload = "--payload" in flags
@@ -83,7 +89,7 @@ assert abs(m.actuator_gainprm[0, 0] - 50.0) < 1e-9 and abs(m.actuator_biasprm[12
 print(f"mass {sum(m.body_mass):.3f} kg")
 steps = int(seconds / 0.005)
 for s in range(steps + 1):
-    if s % 4 == 0 and s * 0.005 >= 1.0:
+    if s % 4 == 0 and s * 0.005 >= step_at - 1e-9:
         d.ctrl[12:] = 0.84816 * wheel_step + (1 - 0.84816) * d.ctrl[12:]
     period = (300 if bridge == 0 and wheel_step == 0 else 20 if wheel_step == 0 else 200) if every is None \
         else max(1, round(every / 0.005))

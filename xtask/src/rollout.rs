@@ -40,6 +40,34 @@ struct Scenario {
     /// from `at_s` on.
     #[serde(default)]
     targets: Vec<TargetStep>,
+    /// Physics settings that differ from the default `EnvConfig`'s, to probe the stepping
+    /// (for example `solver_iterations = 4`, or `physics_dt = 0.001` with `decimation = 20`).
+    #[serde(default)]
+    physics: Option<PhysicsOverride>,
+}
+
+/// A scenario's `[physics]` table: each field, when given, replaces the `EnvConfig` default.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PhysicsOverride {
+    physics_dt: Option<f32>,
+    decimation: Option<usize>,
+    solver_iterations: Option<usize>,
+    pgs_iterations: Option<usize>,
+    prediction_distance: Option<f32>,
+    friction_in_bias_pass: Option<bool>,
+}
+
+impl PhysicsOverride {
+    fn apply(&self, cfg: &mut EnvConfig) {
+        let o = self;
+        cfg.physics_dt = o.physics_dt.unwrap_or(cfg.physics_dt);
+        cfg.decimation = o.decimation.unwrap_or(cfg.decimation);
+        cfg.solver_iterations = o.solver_iterations.unwrap_or(cfg.solver_iterations);
+        cfg.pgs_iterations = o.pgs_iterations.unwrap_or(cfg.pgs_iterations);
+        cfg.prediction_distance = o.prediction_distance.unwrap_or(cfg.prediction_distance);
+        cfg.friction_in_bias_pass = o.friction_in_bias_pass.unwrap_or(cfg.friction_in_bias_pass);
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -95,7 +123,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
 /// Runs the scenario and writes the MCAP file atomically; returns the number of steps.
 pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathBuf)> {
     let s = load(scenario)?;
-    let cfg = EnvConfig {
+    let mut cfg = EnvConfig {
         terrain: s.terrain,
         randomization: Randomization::none(),
         random_initial_episode_length: false,
@@ -103,6 +131,11 @@ pub(crate) fn write_rollout(scenario: &Path, out: &Path) -> Result<(usize, PathB
         episode_s: s.episode_s.unwrap_or(s.seconds + 1.0),
         ..Default::default()
     };
+    if let Some(o) = &s.physics {
+        o.apply(&mut cfg);
+        // the file and the field: `physics.<field>` of the scenario
+        cfg.validate(&format!("{} [physics]", scenario.display()))?;
+    }
     let dt = cfg.control_dt();
     let mut policy = match &s.policy {
         Some(p) => {
@@ -230,5 +263,34 @@ mod tests {
         std::fs::write(&scen, "terrain = \"flat\"\nsecs = 1.0\n").unwrap();
         let e = write_rollout(&scen, &out).unwrap_err().to_string();
         assert!(e.contains("secs"), "{e}");
+
+        // a `[physics]` table: applied, then checked, naming the file and the field
+        let stand = "terrain = \"flat\"\nseconds = 0.2\n[[targets]]\nat_s = 0.0\njoint_targets = [0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.0, 0.0, 0.0]\n";
+        std::fs::write(
+            &scen,
+            format!("{stand}[physics]\nsolver_iterations = 2\nphysics_dt = 0.0025\ndecimation = 8\n"),
+        )
+        .unwrap();
+        assert_eq!(write_rollout(&scen, &out).unwrap().0, 10);
+        for (table, field) in [
+            ("decimation = 2", "decimation"),
+            ("physics_dt = nan\ndecimation = 4", "physics_dt"),
+            ("solver_iterations = 0", "solver_iterations"),
+            ("pgs_iterations = 17", "pgs_iterations"),
+            ("substeps = 4", "substeps"),
+        ] {
+            std::fs::write(&scen, format!("{stand}[physics]\n{table}\n")).unwrap();
+            let e = format!("{:#}", write_rollout(&scen, &out).unwrap_err());
+            assert!(e.contains(field) && e.contains("s.toml"), "{table}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_committed_rollout_scenarios_load() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        for name in ["drive-flat.toml", "drive-flat-no-payload.toml", "wheel-step-6.toml"] {
+            let s = load(&root.join(name)).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+            assert!(!s.targets.is_empty() && s.physics.is_none(), "{name}");
+        }
     }
 }

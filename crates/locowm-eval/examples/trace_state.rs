@@ -1,4 +1,4 @@
-//! A recorded trial's state as a table (issue 22's bridge reading): base position (world frame) and roll, the
+//! A recorded trial's state as a table (issue 22's bridge reading): base position (world frame), roll and pitch, the
 //! four wheels' vertical contact forces, and each leg's hip and calf angles beside the PD
 //! target they imply.
 //!
@@ -51,7 +51,7 @@ fn main() -> ExitCode {
     let act = Actuation::default();
     // JOINTS order: FR, FL, RR, RL legs (hip, thigh, calf), then the four wheels
     let legs = ["FR", "FL", "RR", "RL"];
-    print!("    t       x      y      z   roll | wheel Fz (N) FR FL RR RL |");
+    print!("    t       x      y      z   roll  pitch | wheel Fz (N) FR FL RR RL |");
     for l in legs {
         print!(" {l} hip q / q*  calf q / q* |");
     }
@@ -59,8 +59,13 @@ fn main() -> ExitCode {
     for s in states.iter().step_by(every).take_while(|s| s.t <= until) {
         let [x, y, z, w] = s.base.orientation_xyzw;
         let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y)).to_degrees();
+        // pitch as bench/python/mujoco_stand.py prints it (negative: nose up)
+        let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin().to_degrees();
         let p = s.base.position;
-        print!("{:5.2} {:7.3} {:6.3} {:6.3} {:6.1} |", s.t, p[0], p[1], p[2], roll);
+        print!(
+            "{:5.2} {:7.3} {:6.3} {:6.3} {:6.1} {:6.1} |",
+            s.t, p[0], p[1], p[2], roll, pitch
+        );
         for f in &s.wheel_contact_force {
             print!(" {:4.0}", f[2]);
         }

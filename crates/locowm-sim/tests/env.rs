@@ -450,57 +450,80 @@ fn issue_19_vec_env_snapshot_restore_is_bit_identical() {
     assert!(e.contains("environment 1") && e.contains("policy observation"), "{e}");
 }
 
-/// The open-loop wheel-speed step of `scenarios/drive-flat.toml` (stand 1 s at the default
-/// pose with the payload, then wheels to 10 rad/s through the 15 Hz filter): pitch at 2 s and
-/// 4 s and the rear hips at 3 s, as `cargo xtask rollout` logs them.
-fn wheel_step(cfg: EnvConfig) -> (f32, f32, f32) {
+/// An open-loop wheel-speed step from rest, as `scenarios/wheel-step-6.toml` scripts it: stand
+/// 3 s at the default pose (the drop has settled by about 2 s in both engines), then the wheels
+/// to `speed` rad/s through the 15 Hz filter, run to 6 s. Returns the pitch just before the step,
+/// the most nose-up pitch after it, and the pitch at 5 s, degrees (negative: nose up, as
+/// `bench/python/mujoco_stand.py` prints it).
+fn wheel_step_from_rest(cfg: EnvConfig, speed: f32) -> (f32, f32, f32) {
     let mut e = Go2wVecEnv::new(EnvConfig { episode_s: 10.0, ..cfg }, model(), 1);
     e.reset(0);
-    let (mut pitch2, mut pitch4, mut rear_hip3) = (0.0, 0.0, 0.0);
-    for k in 1..=200usize {
+    let (mut pre, mut peak, mut at5) = (0.0f32, 0.0f32, 0.0f32);
+    for k in 1..=300usize {
         let mut a = [0.0f32; 16];
-        if k > 50 {
-            a[12..].fill(1.0); // 1.0 × the 10 rad/s wheel action scale
+        if k > 150 {
+            a[12..].fill(speed / 10.0); // the 10 rad/s wheel action scale
         }
         e.step(&a);
         let (pose, _, _) = e.base_state(0);
         let (_, pitch, _) = pose.rotation.to_euler(rapier3d::glamx::EulerRot::ZYX);
-        match k {
-            100 => pitch2 = pitch.to_degrees(),
-            150 => {
-                let (q, _) = e.joint_state(0);
-                rear_hip3 = q[6].abs().max(q[9].abs());
-            }
-            200 => pitch4 = pitch.to_degrees(),
-            _ => {}
+        let pitch = pitch.to_degrees();
+        assert!(pitch.is_finite());
+        if k == 150 {
+            pre = pitch;
+        } else if k > 150 {
+            peak = peak.min(pitch);
+        }
+        if k == 250 {
+            at5 = pitch;
         }
     }
-    (pitch2, pitch4, rear_hip3)
+    (pre, peak, at5)
 }
 
-/// Issue 22: MuJoCo 4 on the same URDF, gains and wheel-step path (`bench/python/mujoco_stand.py
-/// assets/go2w.urdf 4 0 10`, the drive-flat scenario's step) pitches −27.6° at 2 s and −30.7° at
-/// 4 s, rear hips ±0.20 rad at 3 s. Both steppings stay within 3° and 0.05 rad of it; the 5 ms one
-/// is the default.
+/// Issue 22: the wheel-speed step against MuJoCo 4 on the same scene, URDF, gains and filter,
+/// from rest (`python bench/python/mujoco_stand.py assets/go2w.urdf 6 0 <speed> [--payload]
+/// --every 0.02 --step-at 3`), at both steppings; the 5 ms one is the default.
 ///
-/// Known gap (docs/results.md, session 32): that MuJoCo scene has no payload, and this check runs
-/// ours with it. MuJoCo rears up and stays reared with or without a 0.5 kg payload; ours does so
-/// with it, but without it comes back onto its front wheels by 2.5 s. The scenario sits near a
-/// branch between the two, so this check guards the payload case only, and its hip sample at 3 s
-/// moves with the splay's onset (0.184 rad before session 32's solver, 0.152 after).
+/// - A moderate step, 6 rad/s (0.52 m/s in 0.1 s): MuJoCo's nose rises 7.17° from its settled
+///   −1.82° without the payload and 8.39° from −2.22° with it. Ours must rise within 25 % of that.
+/// - A hard step, 10 rad/s, with the payload: MuJoCo rears onto its rear wheels and stays there,
+///   −29.5° at 5 s. Ours must be within 4° of it at 5 s.
+///
+/// Known gap (docs/results.md, "Session 33: the wheel step from rest"): the speed at which the
+/// robot rears and stays reared is higher in ours. Without the payload MuJoCo stays reared from
+/// 9 rad/s (−18.3° at 5 s) and ours not even at 10 (−2 to −7°); with it MuJoCo from 8–9 and ours
+/// from 10. The rise below that, which is what the policies' accelerations meet, agrees within
+/// about 15 %. A 1 ms step or 4 solver substeps move ours only part of the way (same page).
+/// The splay of the rear hips in the reared state (session 32's hip sample) is a slow divergence
+/// whose onset moves with the rounding, so it is not checked.
 #[test]
-fn issue_22_the_wheel_step_agrees_with_mujoco_at_both_steppings() {
-    for (name, cfg) in [
-        ("4 x 5 ms", with_payload()),
-        ("2 x 10 ms", with_payload().coarse_stepping()),
+fn issue_22_the_wheel_step_from_rest_agrees_with_mujoco_at_both_steppings() {
+    for (name, plain, payload) in [
+        ("4 x 5 ms", quiet(Task::Locomotion, TerrainChoice::Flat), with_payload()),
+        (
+            "2 x 10 ms",
+            quiet(Task::Locomotion, TerrainChoice::Flat).coarse_stepping(),
+            with_payload().coarse_stepping(),
+        ),
     ] {
-        let (p2, p4, hip3) = wheel_step(cfg);
-        eprintln!("{name}: pitch {p2:.2}° at 2 s, {p4:.2}° at 4 s, rear hips {hip3:.3} rad at 3 s");
-        assert!((p2 + 27.6).abs() < 3.0, "{name}: pitch {p2}° at 2 s, MuJoCo −27.6°");
-        assert!((p4 + 30.7).abs() < 3.0, "{name}: pitch {p4}° at 4 s, MuJoCo −30.7°");
+        for (scene, cfg, mujoco_rise) in [("no payload", plain, 7.17f32), ("payload", payload.clone(), 8.39)] {
+            let (pre, peak, _) = wheel_step_from_rest(cfg, 6.0);
+            let rise = pre - peak;
+            eprintln!(
+                "{name}, {scene}, 6 rad/s: pitch {pre:.2}° before, peak {peak:.2}°, rise {rise:.2}° (MuJoCo {mujoco_rise})"
+            );
+            assert!(
+                (rise / mujoco_rise - 1.0).abs() < 0.25,
+                "{name}, {scene}: the nose rose {rise}° at 6 rad/s, MuJoCo {mujoco_rise}°"
+            );
+            assert!(pre.abs() < 4.0, "{name}, {scene}: not at rest before the step ({pre}°)");
+        }
+        let (_, peak, at5) = wheel_step_from_rest(payload, 10.0);
+        eprintln!("{name}, payload, 10 rad/s: peak {peak:.2}°, {at5:.2}° at 5 s (MuJoCo −29.5°)");
         assert!(
-            (hip3 - 0.20).abs() < 0.05,
-            "{name}: rear hips {hip3} rad at 3 s, MuJoCo 0.20"
+            (at5 + 29.5).abs() < 4.0,
+            "{name}: pitch {at5}° at 5 s, MuJoCo −29.5° (reared)"
         );
     }
 }
