@@ -3,13 +3,15 @@ with the same gains, limits and time step as locowm-sim. Prints base pose and hi
 time, to compare with `cargo test -p locowm-sim --test physics stand_still_long -- --nocapture`.
 
 usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m] [wheel_step_rad_s] [spawn_z_m]
-       [--payload] [--urdf-mass] [--every S] [--step-at S]
+       [--payload] [--urdf-mass] [--every S] [--step-at S] [--push-at S]
 
 With a bridge height, the +y half of the ground is raised by it (the one-sided bridge of the
 evaluation lanes) and the robot is dropped straddling the edge from spawn_z_m above the bridge.
 With a wheel step, the wheel targets jump from 0 to it at t = 1 s through locowm-sim's 15 Hz
 first-order filter (α = 0.84816 per 20 ms control step), as `scenarios/drive-flat.toml` does;
 --step-at S moves the step to t = S s (the robot has settled from its drop by about 2 s).
+--push-at S pushes the base with 100 N along +y (world) for 0.1 s from t = S s, as
+`tests/physics.rs` `recovers_from_a_lateral_push` does.
 The base starts spawn_z_m (default 0.4975) above the ground, or above the bridge's top.
 
 --payload puts locowm-sim's default payload on the platform: a free 0.5 kg cylinder, radius 0.032 m,
@@ -32,6 +34,11 @@ step_at = 1.0
 if "--step-at" in sys.argv:
     i = sys.argv.index("--step-at")
     step_at = float(sys.argv[i + 1])
+    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
+push_at = None
+if "--push-at" in sys.argv:
+    i = sys.argv.index("--push-at")
+    push_at = float(sys.argv[i + 1])
     sys.argv = sys.argv[:i] + sys.argv[i + 2:]
 sys.argv = [a for a in sys.argv if not a.startswith("--")]
 payload = "--payload" in flags
@@ -80,6 +87,7 @@ if payload:  # the payload touches the robot (its platform) and the ground
         if m.geom_bodyid[g] == m.body("payload").id:
             m.geom_contype[g], m.geom_conaffinity[g] = 1, 1
 d = mujoco.MjData(m)
+base_id = m.body(base.name).id
 d.qpos[2] = spawn_z + bridge
 for k, j in enumerate(joints):
     d.qpos[m.jnt_qposadr[m.joint(j).id]] = q0[k]
@@ -101,4 +109,7 @@ for s in range(steps + 1):
         thigh = d.qpos[m.jnt_qposadr[m.joint("RR_thigh_joint").id]]
         calf = d.qpos[m.jnt_qposadr[m.joint("RR_calf_joint").id]]
         print(f"t {s*0.005:5.1f} vx {d.qvel[0]:+.2f} RR thigh/calf {thigh:.2f} {calf:.2f} x {d.qpos[0]:+.4f} y {d.qpos[1]:+.4f} z {d.qpos[2]:.4f} pitch {pitch:+.2f} roll {roll:+.2f} hips {np.round(hips, 3)}")
+    if push_at is not None:
+        pushing = push_at - 1e-9 <= s * 0.005 < push_at + 0.1 - 1e-9
+        d.xfrc_applied[base_id, :] = [0.0, 100.0 if pushing else 0.0, 0.0, 0.0, 0.0, 0.0]
     mujoco.mj_step(m, d)

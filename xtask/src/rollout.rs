@@ -10,7 +10,8 @@ use locowm_eval::record::{STATE_SCHEMA, state_message};
 use locowm_nn::Mlp;
 use locowm_sim::commands::CommandProfile;
 use locowm_sim::{
-    ACTIONS, Actuation, EnvConfig, Go2wVecEnv, PayloadConfig, Randomization, RobotModel, TerrainChoice, default_urdf,
+    ACTIONS, Actuation, EnvConfig, Go2wVecEnv, LegPd, PayloadConfig, Randomization, RobotModel, TerrainChoice,
+    default_urdf,
 };
 use serde::Deserialize;
 
@@ -56,6 +57,7 @@ struct PhysicsOverride {
     pgs_iterations: Option<usize>,
     prediction_distance: Option<f32>,
     friction_in_bias_pass: Option<bool>,
+    leg_pd: Option<LegPd>,
 }
 
 impl PhysicsOverride {
@@ -67,6 +69,7 @@ impl PhysicsOverride {
         cfg.pgs_iterations = o.pgs_iterations.unwrap_or(cfg.pgs_iterations);
         cfg.prediction_distance = o.prediction_distance.unwrap_or(cfg.prediction_distance);
         cfg.friction_in_bias_pass = o.friction_in_bias_pass.unwrap_or(cfg.friction_in_bias_pass);
+        cfg.leg_pd = o.leg_pd.unwrap_or(cfg.leg_pd);
     }
 }
 
@@ -268,7 +271,9 @@ mod tests {
         let stand = "terrain = \"flat\"\nseconds = 0.2\n[[targets]]\nat_s = 0.0\njoint_targets = [0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.8, -1.5, 0.0, 0.0, 0.0, 0.0]\n";
         std::fs::write(
             &scen,
-            format!("{stand}[physics]\nsolver_iterations = 2\nphysics_dt = 0.0025\ndecimation = 8\n"),
+            format!(
+                "{stand}[physics]\nsolver_iterations = 2\nphysics_dt = 0.0025\ndecimation = 8\nleg_pd = \"implicit\"\n"
+            ),
         )
         .unwrap();
         assert_eq!(write_rollout(&scen, &out).unwrap().0, 10);
@@ -278,6 +283,7 @@ mod tests {
             ("solver_iterations = 0", "solver_iterations"),
             ("pgs_iterations = 17", "pgs_iterations"),
             ("substeps = 4", "substeps"),
+            ("leg_pd = \"explicit\"", "leg_pd"),
         ] {
             std::fs::write(&scen, format!("{stand}[physics]\n{table}\n")).unwrap();
             let e = format!("{:#}", write_rollout(&scen, &out).unwrap_err());

@@ -442,7 +442,8 @@ pub fn bench_sim(as_json: bool, steps: usize, mujoco: Option<String>, rounds: us
         return Ok(());
     }
     // The four required cases, then 64 envs on rough ground with rapier's default of one PGS
-    // iteration (the baseline the solver setting is compared against) and at the coarse option.
+    // iteration (the baseline the solver setting is compared against), at the coarse option and
+    // with two solver substeps.
     let pgs1 = EnvConfig {
         pgs_iterations: 1,
         ..EnvConfig::default()
@@ -453,8 +454,15 @@ pub fn bench_sim(as_json: bool, steps: usize, mujoco: Option<String>, rounds: us
             plan.push((envs, threads, terrain, choice, "", &fine));
         }
     }
+    // two rapier substeps per 5 ms step, the option the one-substep default is weighed against
+    // (docs/decisions.md, "Leg PD and solver substeps")
+    let substeps2 = EnvConfig {
+        solver_iterations: 2,
+        ..EnvConfig::default()
+    };
     plan.push((64, all, "rough", TerrainChoice::Rough, "_pgs1", &pgs1));
     plan.push((64, all, "rough", TerrainChoice::Rough, "_2x10ms", &coarse));
+    plan.push((64, all, "rough", TerrainChoice::Rough, "_substeps2", &substeps2));
     for (envs, threads, terrain, choice, suffix, cfg) in plan {
         let n = if envs == 1 { steps * 8 } else { steps };
         let rate = sim_rate(&model, choice, envs, threads, n, cfg)?;
@@ -465,7 +473,7 @@ pub fn bench_sim(as_json: bool, steps: usize, mujoco: Option<String>, rounds: us
         cases.push(
             json!({"name": name, "envs": envs, "threads": threads, "terrain": terrain,
             "physics_dt": cfg.physics_dt, "physics_steps_per_control_step": cfg.decimation,
-            "pgs_iterations": cfg.pgs_iterations, "prediction_distance": cfg.prediction_distance,
+            "pgs_iterations": cfg.pgs_iterations, "solver_iterations": cfg.solver_iterations, "prediction_distance": cfg.prediction_distance,
             "control_steps_per_s": rate}),
         );
     }

@@ -151,6 +151,9 @@ pub struct EnvConfig {
     pub friction_in_bias_pass: bool,
     /// PGS iterations per solver iteration (see `PhysicsConfig::pgs_iterations`).
     pub pgs_iterations: usize,
+    /// How the legs' PD law is discretised (`"explicit_spring"`, the default, or `"implicit"`,
+    /// the checkpoints' before session 33; see [`crate::LegPd`]).
+    pub leg_pd: crate::LegPd,
     /// Episode length, s.
     pub episode_s: f32,
     /// Randomisation switches.
@@ -194,6 +197,7 @@ impl Default for EnvConfig {
             prediction_distance: 0.005,
             friction_in_bias_pass: false,
             pgs_iterations: 2,
+            leg_pd: crate::LegPd::ExplicitSpring,
             episode_s: 20.0,
             randomization: Randomization::default(),
             rewards: BTreeMap::new(),
@@ -359,6 +363,7 @@ impl EnvConfig {
             prediction_distance: self.prediction_distance,
             friction_in_bias_pass: self.friction_in_bias_pass,
             pgs_iterations: self.pgs_iterations,
+            leg_pd: self.leg_pd,
             ..Default::default()
         }
     }

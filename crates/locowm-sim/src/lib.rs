@@ -26,8 +26,8 @@ pub use env::{
     VecEnvState, WM_TARGET, lowpass_alpha,
 };
 pub use world::{
-    Actuation, Ground, LinkInfo, LinkShape, PLATFORM_TOP_Z, PayloadConfig, PayloadRanges, PayloadStatus,
-    PhysicalVariation, PhysicsConfig, RobotModel, WheelShape, World, WorldState,
+    Actuation, Ground, LegPd, LinkInfo, LinkShape, PLATFORM_TOP_Z, PayloadConfig, PayloadRanges, PayloadStatus,
+    PhysicalVariation, PhysicsConfig, RobotModel, WheelShape, World, WorldState, motor_damping,
 };
 
 /// rapier's pose, rotation and vector types, as the simulator's API returns them.

@@ -131,6 +131,36 @@ pub struct PhysicsConfig {
     /// robot: the front hips splay to ±0.5 rad within 14 s, where MuJoCo holds them within
     /// ±0.04 rad. 2 holds the stance (±0.012 rad) and keeps payloads upright on landing.
     pub pgs_iterations: usize,
+    /// How the legs' PD law is discretised.
+    pub leg_pd: LegPd,
+}
+
+/// How the legs' PD law `τ = K_p(q* − q) − K_d q̇` is discretised in rapier's implicit joint motor.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LegPd {
+    /// The spring on the substep's starting angle, the damping implicit: `τ = K_p(q* − q_n) −
+    /// K_d q̇_{n+1}`, MuJoCo's `implicitfast` treatment of a position servo and, to first order in
+    /// the step, the reference's ideal PD. rapier's motor is given the damping `K_d − K_p·h`
+    /// ([`motor_damping`]). The default since session 33 (docs/decisions.md, "Leg PD and solver substeps").
+    #[default]
+    ExplicitSpring,
+    /// rapier's backward Euler on both terms: the spring read at the substep's end, which adds
+    /// `K_p·h` to the damping (0.25 N·m·s/rad at K_p 50 and a 5 ms substep, a quarter of K_d).
+    /// Every checkpoint trained before session 33 was trained with it.
+    Implicit,
+}
+
+/// The damping to give rapier's force-based joint motor so that it applies the PD law as `mode`
+/// says, over a solver substep of `h` seconds. rapier's motor applies
+/// `K_p(q* − q_n) − (d + K_p·h)·q̇_{n+1}` for a damping `d`, so [`LegPd::ExplicitSpring`] passes
+/// `d = K_d − K_p·h`, which may be negative: the motor's own coefficients stay positive while
+/// `K_d > 0`. A `K_d ≤ 0` has no implicit damping to keep, so it is passed as it is.
+pub fn motor_damping(mode: LegPd, kp: f32, kd: f32, h: f32) -> f32 {
+    match mode {
+        LegPd::ExplicitSpring if kd > 0.0 => kd - kp * h,
+        _ => kd,
+    }
 }
 
 /// How wheels collide. The URDF says cylinder (r 0.086 m, width 0.045 m); a ball of the
@@ -156,6 +186,7 @@ impl Default for PhysicsConfig {
             prediction_distance: 0.005,
             friction_in_bias_pass: false,
             pgs_iterations: 2,
+            leg_pd: LegPd::ExplicitSpring,
         }
     }
 }
@@ -354,8 +385,11 @@ pub struct World {
     pub act: Actuation,
     /// Per-joint stiffness (legs) used by the motors.
     pub kp: [f32; 16],
-    /// Per-joint damping used by the motors.
+    /// Per-joint damping of the PD law (legs) or velocity servo (wheels); the motors get it
+    /// through [`motor_damping`].
     pub kd: [f32; 16],
+    /// How the legs' PD law is discretised.
+    leg_pd: LegPd,
     mass: f32,
     payload: Option<(RigidBodyHandle, PayloadConfig)>,
     /// Every link body with its mass properties as loaded, for [`World::set_physical`]; in
@@ -556,6 +590,7 @@ impl World {
             kp: [act.leg_kp; 16],
             kd: std::array::from_fn(|k| if k < 12 { act.leg_kd } else { act.wheel_kd }),
             act,
+            leg_pd: physics.leg_pd,
             mass,
             payload: None,
             nominal,
@@ -636,9 +671,15 @@ impl World {
         self.multibody_joints.get_multibody_mut(self.mb).unwrap()
     }
 
+    /// The solver substep, s: what rapier's motors integrate over.
+    fn substep(&self) -> f32 {
+        self.params.dt / self.params.num_solver_iterations as f32
+    }
+
     fn configure_motors(&mut self) {
         let act = self.act.clone();
         let ids = self.link_ids;
+        let leg_kd = motor_damping(self.leg_pd, act.leg_kp, act.leg_kd, self.substep());
         let mb = self.multibody_mut();
         mb.damping_mut().fill(0.0);
         for (k, &id) in ids.iter().enumerate() {
@@ -646,7 +687,7 @@ impl World {
             data.set_motor_model(JointAxis::AngX, MotorModel::ForceBased);
             data.set_motor_max_force(JointAxis::AngX, act.effort_limit);
             if k < 12 {
-                data.set_motor(JointAxis::AngX, act.q0[k], 0.0, act.leg_kp, act.leg_kd);
+                data.set_motor(JointAxis::AngX, act.q0[k], 0.0, act.leg_kp, leg_kd);
             } else {
                 data.set_motor_velocity(JointAxis::AngX, 0.0, act.wheel_kd);
             }
@@ -677,12 +718,18 @@ impl World {
     /// Sets the motor targets: leg positions (rad) for the first 12 entries, wheel
     /// velocities (rad/s) for the last 4.
     pub fn set_targets(&mut self, targets: &[f32; 16]) {
-        let (ids, kp, kd) = (self.link_ids, self.kp, self.kd);
+        let (ids, kp, kd, mode, h) = (self.link_ids, self.kp, self.kd, self.leg_pd, self.substep());
         let mb = self.multibody_mut();
         for (k, &id) in ids.iter().enumerate() {
             let data = &mut mb.link_mut(id).unwrap().joint.data;
             if k < 12 {
-                data.set_motor(JointAxis::AngX, targets[k], 0.0, kp[k], kd[k]);
+                data.set_motor(
+                    JointAxis::AngX,
+                    targets[k],
+                    0.0,
+                    kp[k],
+                    motor_damping(mode, kp[k], kd[k], h),
+                );
             } else {
                 data.set_motor_velocity(JointAxis::AngX, targets[k], kd[k]);
             }
@@ -690,7 +737,8 @@ impl World {
     }
 
     /// The torque each motor applies for `targets` at joint state `(q, qd)`: the PD law
-    /// `kp(q* − q) − kd·q̇` (legs) or `kd(ω* − q̇)` (wheels), clipped to the effort limit.
+    /// `kp(q* − q) − kd·q̇` (legs) or `kd(ω* − q̇)` (wheels), clipped to the effort limit
+    /// (the nominal law, whichever [`LegPd`] discretises it).
     /// rapier integrates the same law implicitly and exposes no motor impulse, so this is
     /// evaluated on the state after the step (docs/decisions.md, "Applied torques").
     pub fn motor_torques(&self, targets: &[f32; 16], q: &[f32; 16], qd: &[f32; 16]) -> [f32; 16] {

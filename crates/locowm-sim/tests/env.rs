@@ -486,17 +486,18 @@ fn wheel_step_from_rest(cfg: EnvConfig, speed: f32) -> (f32, f32, f32) {
 /// --every 0.02 --step-at 3`), at both steppings; the 5 ms one is the default.
 ///
 /// - A moderate step, 6 rad/s (0.52 m/s in 0.1 s): MuJoCo's nose rises 7.17° from its settled
-///   −1.82° without the payload and 8.39° from −2.22° with it. Ours must rise within 25 % of that.
+///   −1.82° without the payload and 8.39° from −2.22° with it. Ours must rise within 12 % of
+///   that. With the legs' implicit PD (`LegPd::Implicit`, before session 33) ours rose 0.90× and
+///   0.87× as far; with the explicit spring 0.94× and 0.94×.
 /// - A hard step, 10 rad/s, with the payload: MuJoCo rears onto its rear wheels and stays there,
 ///   −29.5° at 5 s. Ours must be within 4° of it at 5 s.
 ///
-/// Known gap (docs/results.md, "Session 33: the wheel step from rest"): the speed at which the
-/// robot rears and stays reared is higher in ours. Without the payload MuJoCo stays reared from
-/// 9 rad/s (−18.3° at 5 s) and ours not even at 10 (−2 to −7°); with it MuJoCo from 8–9 and ours
-/// from 10. The rise below that, which is what the policies' accelerations meet, agrees within
-/// about 15 %. A 1 ms step or 4 solver substeps move ours only part of the way (same page).
-/// The splay of the rear hips in the reared state (session 32's hip sample) is a slow divergence
-/// whose onset moves with the rounding, so it is not checked.
+/// Known gap (docs/results.md, "Session 33: the wheel step from rest"): the speed from which the
+/// robot stays reared is about 1 rad/s higher in ours. Without the payload MuJoCo stays reared
+/// from 9 rad/s and ours from 10; with it MuJoCo from 8 and ours from 9. So the no-payload
+/// 10 rad/s step sits next to ours' threshold and is printed, not asserted. The splay of the rear
+/// hips in the reared state (session 32's hip sample) is a slow divergence whose onset moves with
+/// the rounding, so it is not checked.
 #[test]
 fn issue_22_the_wheel_step_from_rest_agrees_with_mujoco_at_both_steppings() {
     for (name, plain, payload) in [
@@ -507,14 +508,17 @@ fn issue_22_the_wheel_step_from_rest_agrees_with_mujoco_at_both_steppings() {
             with_payload().coarse_stepping(),
         ),
     ] {
-        for (scene, cfg, mujoco_rise) in [("no payload", plain, 7.17f32), ("payload", payload.clone(), 8.39)] {
+        for (scene, cfg, mujoco_rise) in [
+            ("no payload", plain.clone(), 7.17f32),
+            ("payload", payload.clone(), 8.39),
+        ] {
             let (pre, peak, _) = wheel_step_from_rest(cfg, 6.0);
             let rise = pre - peak;
             eprintln!(
                 "{name}, {scene}, 6 rad/s: pitch {pre:.2}° before, peak {peak:.2}°, rise {rise:.2}° (MuJoCo {mujoco_rise})"
             );
             assert!(
-                (rise / mujoco_rise - 1.0).abs() < 0.25,
+                (rise / mujoco_rise - 1.0).abs() < 0.12,
                 "{name}, {scene}: the nose rose {rise}° at 6 rad/s, MuJoCo {mujoco_rise}°"
             );
             assert!(pre.abs() < 4.0, "{name}, {scene}: not at rest before the step ({pre}°)");
@@ -525,6 +529,8 @@ fn issue_22_the_wheel_step_from_rest_agrees_with_mujoco_at_both_steppings() {
             (at5 + 29.5).abs() < 4.0,
             "{name}: pitch {at5}° at 5 s, MuJoCo −29.5° (reared)"
         );
+        let (_, peak, at5) = wheel_step_from_rest(plain, 10.0);
+        eprintln!("{name}, no payload, 10 rad/s: peak {peak:.2}°, {at5:.2}° at 5 s (MuJoCo −29.1°; not asserted)");
     }
 }
 

@@ -223,11 +223,14 @@ fn drives_at_omega_times_r(dt: f32) {
     assert!(pitch.abs() < 0.05, "pitch {pitch}");
 }
 
-/// A 100 N lateral push on the base for 0.1 s, standing at the default pose: the robot stays
-/// upright and returns to its stance height.
+/// A 100 N lateral push on the base for 0.1 s, standing at the default pose once the drop has
+/// settled (2.5 s): the robot stays upright, returns to its stance height and to MuJoCo's pitch.
+/// MuJoCo (`python bench/python/mujoco_stand.py assets/go2w.urdf 5.6 0 0 --push-at 2.5 --every
+/// 0.5`) pitches from −1.99° to −3.76° and is back at −2.52° 3 s after the push, still recovering;
+/// ours settles into −3.0° (docs/results.md, "Physics checks").
 fn recovers_from_a_lateral_push(dt: f32) {
     let mut w = standing_world_at(dt);
-    settle(&mut w, 1.5);
+    settle(&mut w, 2.5);
     let z_stance = w.base_pose().translation.z;
     let (pitch_stance, _) = pitch_roll(&w);
     let mut worst_roll = 0.0f32;
@@ -249,10 +252,19 @@ fn recovers_from_a_lateral_push(dt: f32) {
     let (pitch, roll) = pitch_roll(&w);
     let z = w.base_pose().translation.z;
     assert!(worst_roll < 0.5, "rolled {worst_roll} rad during the push");
-    // back to its stance attitude (MuJoCo stands at −1.97° pitch): within 2°, level in roll
+    // level in roll, and within 1° of MuJoCo's pitch 3 s after the same push
+    eprintln!(
+        "dt {dt}: stance pitch {:.2}°, 3 s after the push {:.2}° (MuJoCo −2.52°), roll {:.2}°",
+        pitch_stance.to_degrees(),
+        pitch.to_degrees(),
+        roll.to_degrees()
+    );
+    assert!(roll.abs() < 0.035, "not level 3 s after the push: roll {roll} rad");
     assert!(
-        roll.abs() < 0.035 && (pitch - pitch_stance).abs() < 0.035,
-        "not back to stance after 3 s: pitch {pitch} (stance {pitch_stance}) roll {roll}"
+        (pitch.to_degrees() + 2.52).abs() < 1.0,
+        "pitch {}° 3 s after the push (stance {}°), MuJoCo −2.52°",
+        pitch.to_degrees(),
+        pitch_stance.to_degrees()
     );
     assert!((z - z_stance).abs() < 0.01, "height {z} vs stance {z_stance}");
     let (v, _) = w.base_velocity();
