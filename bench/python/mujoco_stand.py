@@ -3,7 +3,7 @@ with the same gains, limits and time step as locowm-sim. Prints base pose and hi
 time, to compare with `cargo test -p locowm-sim --test physics stand_still_long -- --nocapture`.
 
 usage: python bench/python/mujoco_stand.py [assets/go2w.urdf] [seconds] [bridge_height_m] [wheel_step_rad_s] [spawn_z_m]
-       [--payload] [--urdf-mass] [--every S] [--step-at S] [--push-at S] [--solref T] [--elliptic]
+       [--payload] [--urdf-mass] [--every S] [--step-at S] [--push-at S] [--solref T] [--elliptic] [--impratio R]
 
 With a bridge height, the +y half of the ground is raised by it (the one-sided bridge of the
 evaluation lanes) and the robot is dropped straddling the edge from spawn_z_m above the bridge.
@@ -13,7 +13,8 @@ first-order filter (α = 0.84816 per 20 ms control step), as `scenarios/drive-fl
 --push-at S pushes the base with 100 N along +y (world) for 0.1 s from t = S s, as
 `tests/physics.rs` `recovers_from_a_lateral_push` does.
 --solref T sets every geom's contact time constant to T s (MuJoCo's default 0.02; smaller is stiffer),
-and --elliptic uses MuJoCo's elliptic friction cone instead of its default pyramidal one: probes of how
+--elliptic uses MuJoCo's elliptic friction cone instead of its default pyramidal one, and --impratio R
+sets its ratio of frictional to normal constraint impedance (default 1): probes of how
 much MuJoCo's own contact model moves a figure (docs/results.md, session 33).
 The base starts spawn_z_m (default 0.4975) above the ground, or above the bridge's top.
 
@@ -42,6 +43,11 @@ solref = None
 if "--solref" in sys.argv:
     i = sys.argv.index("--solref")
     solref = float(sys.argv[i + 1])
+    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
+impratio = None
+if "--impratio" in sys.argv:
+    i = sys.argv.index("--impratio")
+    impratio = float(sys.argv[i + 1])
     sys.argv = sys.argv[:i] + sys.argv[i + 2:]
 push_at = None
 if "--push-at" in sys.argv:
@@ -96,6 +102,8 @@ if payload:  # the payload touches the robot (its platform) and the ground
             m.geom_contype[g], m.geom_conaffinity[g] = 1, 1
 if solref is not None:
     m.geom_solref[:, 0] = solref
+if impratio is not None:
+    m.opt.impratio = impratio
 if "--elliptic" in flags:
     m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
 d = mujoco.MjData(m)
