@@ -44,9 +44,10 @@ fn one_trial() -> EvalOptions {
 /// those have no gated step. Straddling the bridge edge it rolls over onto its low side
 /// within about a second: MuJoCo does the same (`bench/python/mujoco_stand.py assets/go2w.urdf
 /// 1.2 0.0625`: roll 90° at 1.0 s), so the payload is lost there. On the 100 % bump tier the
-/// robot lands across a 0.2 m block and the payload's fate is at a tipping point: it stayed with
-/// the legs' implicit PD and tips at 0.84 s with session 33's explicit spring (`LegPd`), so
-/// there only a consistent report is asserted.
+/// robot lands across a 0.2 m block, and whether the payload stays depends on the legs' damping:
+/// it stayed with the implicit PD's extra K_p·h and tips at 0.84 s with session 33's explicit
+/// spring (`LegPd`). No reference engine has been run on that landing, so there only a
+/// consistent report is asserted.
 #[test]
 fn leveling_smoke_with_a_standing_robot() {
     let model = RobotModel::load(&default_urdf()).unwrap();
