@@ -220,12 +220,37 @@ pub struct ConfigError {
     pub reason: String,
 }
 
+/// The field a TOML error's span points into: the key (with its table) when the span lies in a
+/// `key = value` line's value (a bad value: an unknown variant, a wrong type), else the spanned
+/// text itself (an unknown key is its own span).
+fn span_field(text: &str, span: std::ops::Range<usize>) -> String {
+    let start = span.start.min(text.len());
+    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[start..].find('\n').map_or(text.len(), |i| start + i);
+    let line = &text[line_start..line_end];
+    match line.split_once('=') {
+        Some((key, _)) if start >= line_start + key.len() => {
+            let key = key.trim();
+            let table = text[..line_start]
+                .lines()
+                .rev()
+                .map(str::trim)
+                .find(|l| l.starts_with('['));
+            match table.map(|t| t.trim_matches(|c| c == '[' || c == ']').trim()) {
+                Some(t) if !t.is_empty() => format!("{t}.{key}"),
+                _ => key.to_string(),
+            }
+        }
+        _ => text.get(span).unwrap_or_default().to_string(),
+    }
+}
+
 impl EnvConfig {
     /// Parses TOML; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let cfg: Self = toml::from_str(text).map_err(|e| ConfigError {
             origin: origin.into(),
-            field: e.span().map(|s| text[s].to_string()).unwrap_or_default(),
+            field: e.span().map(|s| span_field(text, s)).unwrap_or_default(),
             reason: e.message().to_string(),
         })?;
         cfg.validate(origin)?;

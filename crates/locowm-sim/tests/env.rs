@@ -143,6 +143,18 @@ fn config_errors_name_the_field() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("push"), "{e}");
+    let e = EnvConfig::from_toml_str("leg_pd = \"explicit\"\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("x.toml: leg_pd:") && e.contains("explicit_spring"), "{e}");
+    let e = EnvConfig::from_toml_str("[payload]\nmass = \"heavy\"\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("x.toml: payload.mass:"), "{e}");
+    // the PD discretisation reads as written, and defaults to the explicit spring
+    let c = EnvConfig::from_toml_str("leg_pd = \"implicit\"\n", "x.toml").unwrap();
+    assert_eq!(c.physics().leg_pd, locowm_sim::LegPd::Implicit);
+    assert_eq!(EnvConfig::default().physics().leg_pd, locowm_sim::LegPd::ExplicitSpring);
     let c = EnvConfig::from_toml_str("task = \"transport\"\n[rewards]\ntrack_gravity_exp = 2.0\n", "x.toml").unwrap();
     let w = c.reward_weights();
     assert!(w.iter().any(|(t, v)| t.name() == "track_gravity_exp" && *v == 2.0));
