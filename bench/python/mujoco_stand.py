@@ -29,31 +29,28 @@ import numpy as np
 import mujoco
 
 flags = [a for a in sys.argv[1:] if a.startswith("--")]
-every = None
-if "--every" in sys.argv:
-    i = sys.argv.index("--every")
-    every = float(sys.argv[i + 1])
-    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
-step_at = 1.0
-if "--step-at" in sys.argv:
-    i = sys.argv.index("--step-at")
-    step_at = float(sys.argv[i + 1])
-    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
-solref = None
-if "--solref" in sys.argv:
-    i = sys.argv.index("--solref")
-    solref = float(sys.argv[i + 1])
-    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
-impratio = None
-if "--impratio" in sys.argv:
-    i = sys.argv.index("--impratio")
-    impratio = float(sys.argv[i + 1])
-    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
-push_at = None
-if "--push-at" in sys.argv:
-    i = sys.argv.index("--push-at")
-    push_at = float(sys.argv[i + 1])
-    sys.argv = sys.argv[:i] + sys.argv[i + 2:]
+
+
+def take_number(flag, default):
+    """Removes `flag S` from sys.argv and returns S as a float, or `default` without the flag."""
+    if flag not in sys.argv:
+        return default
+    i = sys.argv.index(flag)
+    try:
+        value = float(sys.argv[i + 1])
+    except (IndexError, ValueError):
+        value = float("nan")
+    if not np.isfinite(value):
+        sys.exit(f"{flag} needs a finite number")
+    del sys.argv[i:i + 2]
+    return value
+
+
+every = take_number("--every", None)
+step_at = take_number("--step-at", 1.0)
+solref = take_number("--solref", None)
+impratio = take_number("--impratio", None)
+push_at = take_number("--push-at", None)
 sys.argv = [a for a in sys.argv if not a.startswith("--")]
 payload = "--payload" in flags
 if payload and "--urdf-mass" in flags:
