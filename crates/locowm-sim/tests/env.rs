@@ -127,29 +127,18 @@ fn non_finite_and_huge_actions_do_not_panic() {
 
 #[test]
 fn config_errors_name_the_field() {
-    let e = EnvConfig::from_toml_str("[rewards]\ntrack_lin_vel = 1.0\n", "stage1.toml")
-        .unwrap_err()
-        .to_string();
+    let err = |text: &str, origin: &str| EnvConfig::from_toml_str(text, origin).unwrap_err().to_string();
+    let e = err("[rewards]\ntrack_lin_vel = 1.0\n", "stage1.toml");
     assert!(e.contains("stage1.toml") && e.contains("rewards.track_lin_vel"), "{e}");
-    let e = EnvConfig::from_toml_str("episode_secs = 3\n", "x.toml")
-        .unwrap_err()
-        .to_string();
+    let e = err("episode_secs = 3\n", "x.toml");
     assert!(e.contains("episode_secs"), "{e}");
-    let e = EnvConfig::from_toml_str("decimation = 0\n", "x.toml")
-        .unwrap_err()
-        .to_string();
+    let e = err("decimation = 0\n", "x.toml");
     assert!(e.contains("decimation"), "{e}");
-    let e = EnvConfig::from_toml_str("[randomization]\npush = true\n", "x.toml")
-        .unwrap_err()
-        .to_string();
+    let e = err("[randomization]\npush = true\n", "x.toml");
     assert!(e.contains("push"), "{e}");
-    let e = EnvConfig::from_toml_str("leg_pd = \"explicit\"\n", "x.toml")
-        .unwrap_err()
-        .to_string();
+    let e = err("leg_pd = \"explicit\"\n", "x.toml");
     assert!(e.contains("x.toml: leg_pd:") && e.contains("explicit_spring"), "{e}");
-    let e = EnvConfig::from_toml_str("[payload]\nmass = \"heavy\"\n", "x.toml")
-        .unwrap_err()
-        .to_string();
+    let e = err("[payload]\nmass = \"heavy\"\n", "x.toml");
     assert!(e.contains("x.toml: payload.mass:"), "{e}");
     // the PD discretisation reads as written, and defaults to the explicit spring
     let c = EnvConfig::from_toml_str("leg_pd = \"implicit\"\n", "x.toml").unwrap();
