@@ -360,7 +360,7 @@ fn the_committed_stage1_checkpoint_verifies() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/checkpoints/stage1");
     let m = Manifest::read(&dir).unwrap();
     m.verify_all(&dir).unwrap();
-    assert_eq!(m.iteration, Some(550));
+    assert_eq!(m.iteration, Some(350));
     assert!(m.selection.is_some() && m.world_model_polish.is_some());
     assert_eq!(load_controller(&dir, Verify::Manifest).unwrap().label, "Base Policy");
 }
