@@ -42,7 +42,8 @@ struct Scenario {
     #[serde(default)]
     targets: Vec<TargetStep>,
     /// Physics settings that differ from the default `EnvConfig`'s, to probe the stepping
-    /// (for example `solver_iterations = 4`, or `physics_dt = 0.001` with `decimation = 20`).
+    /// (for example `solver_iterations = 4`, `physics_dt = 0.001` with `decimation = 20`, or
+    /// `wheel_shape = "ball"`).
     #[serde(default)]
     physics: Option<PhysicsOverride>,
 }
@@ -58,6 +59,7 @@ struct PhysicsOverride {
     prediction_distance: Option<f32>,
     friction_in_bias_pass: Option<bool>,
     leg_pd: Option<LegPd>,
+    wheel_shape: Option<locowm_sim::WheelShape>,
 }
 
 impl PhysicsOverride {
@@ -70,6 +72,7 @@ impl PhysicsOverride {
         cfg.prediction_distance = o.prediction_distance.unwrap_or(cfg.prediction_distance);
         cfg.friction_in_bias_pass = o.friction_in_bias_pass.unwrap_or(cfg.friction_in_bias_pass);
         cfg.leg_pd = o.leg_pd.unwrap_or(cfg.leg_pd);
+        cfg.wheel_shape = o.wheel_shape.unwrap_or(cfg.wheel_shape);
     }
 }
 
@@ -272,7 +275,7 @@ mod tests {
         std::fs::write(
             &scen,
             format!(
-                "{stand}[physics]\nsolver_iterations = 2\nphysics_dt = 0.0025\ndecimation = 8\nleg_pd = \"implicit\"\n"
+                "{stand}[physics]\nsolver_iterations = 2\nphysics_dt = 0.0025\ndecimation = 8\nleg_pd = \"implicit\"\nwheel_shape = \"ball\"\n"
             ),
         )
         .unwrap();
@@ -284,6 +287,7 @@ mod tests {
             ("pgs_iterations = 17", "pgs_iterations"),
             ("substeps = 4", "substeps"),
             ("leg_pd = \"explicit\"", "leg_pd"),
+            ("wheel_shape = \"disc\"", "wheel_shape"),
         ] {
             std::fs::write(&scen, format!("{stand}[physics]\n{table}\n")).unwrap();
             let e = format!("{:#}", write_rollout(&scen, &out).unwrap_err());

@@ -61,6 +61,33 @@ pub fn mean_std(values: &[f32]) -> Option<(f32, f32)> {
     Some((m as f32, s as f32))
 }
 
+/// The Wilson score interval for `successes` of `n` Bernoulli trials, as fractions `(lo, hi)`,
+/// at `z` standard errors (1.96 for 95 %): the `p` whose normal-approximation test against the
+/// observed rate does not reject, which stays inside `[0, 1]` and is not empty at 0 or `n`
+/// successes, where the plain `p̂ ± z·√(p̂(1 − p̂)/n)` collapses to a point. `None` for no
+/// trials, more successes than trials, or a `z` that is not finite and positive.
+pub fn wilson_interval(successes: usize, n: usize, z: f64) -> Option<(f64, f64)> {
+    if n == 0 || successes > n || !(z.is_finite() && z > 0.0) {
+        return None;
+    }
+    let (k, n) = (successes as f64, n as f64);
+    let p = k / n;
+    let z2 = z * z;
+    let denom = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denom;
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
+    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
+}
+
+/// [`wilson_interval`] at 95 % (z = 1.959964), in percent, as the tables print it: `"83.0–96.6"`,
+/// or `"–"` for no trials.
+pub fn wilson95_pct(successes: usize, n: usize) -> String {
+    match wilson_interval(successes, n, 1.959_964) {
+        Some((lo, hi)) => format!("{:.1}–{:.1}", 100.0 * lo, 100.0 * hi),
+        None => "–".into(),
+    }
+}
+
 /// Roll and pitch (rad) of a unit quaternion `[x, y, z, w]`: the x and y angles of the
 /// Euler xyz decomposition R = Rz(yaw)·Ry(pitch)·Rx(roll), as Isaac Lab's
 /// `euler_xyz_from_quat` computes them, each wrapped to `[−π, π)`.
@@ -310,6 +337,32 @@ mod tests {
         assert!((c - 1.0).abs() < 1e-5, "{c}");
         let (lag, _) = best_lag(&y, &x, 6).unwrap();
         assert_eq!(lag, -3);
+    }
+
+    #[test]
+    fn wilson_interval_by_hand() {
+        // 59 of 64, z = 1.96: p̂ = 0.921875, z²/n = 0.060025, centre = (p̂ + z²/2n) / (1 + z²/n)
+        // = 0.951888 / 1.060025 = 0.897986, half-width = 1.96 · √(p̂(1 − p̂)/n + z²/4n²) / 1.060025
+        // = 1.96 · √(0.00112534 + 0.00023447) / 1.060025 = 0.068183
+        let (lo, hi) = wilson_interval(59, 64, 1.96).unwrap();
+        assert!(
+            (lo - 0.829803).abs() < 1e-5 && (hi - 0.966169).abs() < 1e-5,
+            "{lo} {hi}"
+        );
+        // none of 16: [0, z² / (n + z²)] = [0, 3.8416 / 19.8416]; all of 16: [n / (n + z²), 1]
+        let (lo, hi) = wilson_interval(0, 16, 1.96).unwrap();
+        assert!(lo == 0.0 && (hi - 3.8416 / 19.8416).abs() < 1e-12, "{lo} {hi}");
+        let (lo, hi) = wilson_interval(16, 16, 1.96).unwrap();
+        assert!((lo - 16.0 / 19.8416).abs() < 1e-12 && hi == 1.0, "{lo} {hi}");
+        // half of 4: symmetric about 0.5, centre exactly 0.5
+        let (lo, hi) = wilson_interval(2, 4, 1.96).unwrap();
+        assert!((lo + hi - 1.0).abs() < 1e-12 && lo > 0.1 && lo < 0.2, "{lo} {hi}");
+        assert_eq!(wilson_interval(0, 0, 1.96), None);
+        assert_eq!(wilson_interval(5, 4, 1.96), None);
+        assert_eq!(wilson_interval(1, 4, f64::NAN), None);
+        assert_eq!(wilson_interval(1, 4, 0.0), None);
+        assert_eq!(wilson95_pct(59, 64), "83.0–96.6");
+        assert_eq!(wilson95_pct(0, 0), "–");
     }
 
     #[test]

@@ -232,6 +232,10 @@ pub struct PushMap {
     pub envelope: Vec<EnvelopePoint>,
     /// Success over the whole grid.
     pub overall: f32,
+    /// Successful trials over the whole grid.
+    pub successes: usize,
+    /// Trials over the whole grid.
+    pub trials: usize,
 }
 
 /// A direction's 50 % envelope.
@@ -293,6 +297,8 @@ pub fn push_map(method: &str, s: &PushSettings, trials: &[PushTrial]) -> PushMap
         stood_by_force: (0..nf).map(|k| stood[k] as f32 / per_force[k].max(1) as f32).collect(),
         envelope,
         overall: ok.iter().flatten().sum::<usize>() as f32 / total.max(1) as f32,
+        successes: ok.iter().flatten().sum(),
+        trials: total,
     }
 }
 
@@ -315,7 +321,7 @@ pub fn mean_envelope(m: &PushMap) -> (f32, usize) {
 pub fn push_markdown(maps: &[PushMap], opts: &EvalOptions) -> String {
     let s = &opts.push;
     let mut md = format!(
-        "Push recovery on flat ground with the payload, driving at {} m/s: {} directions × {} forces × {} trial(s), seed {}; a {} s push at {} s, success = no base/hip contact and the payload kept until {} s after it.\n\n",
+        "Push recovery on flat ground with the payload, driving at {} m/s: {} directions × {} forces × {} trial(s), seed {}; a {} s push at {} s, success = no base/hip contact and the payload kept until {} s after it; the 95 % CI is the Wilson score interval of the whole grid's rate (trial-to-trial spread only: one trained seed per method).\n\n",
         s.speed,
         s.directions,
         s.forces_n.len(),
@@ -329,8 +335,8 @@ pub fn push_markdown(maps: &[PushMap], opts: &EvalOptions) -> String {
     for f in &s.forces_n {
         md.push_str(&format!(" {f:.0} N |"));
     }
-    md.push_str(" All (%) | Mean 50 % force (N) |\n|---|");
-    md.push_str(&"---:|".repeat(s.forces_n.len() + 2));
+    md.push_str(" All (%) | All, 95 % CI | Mean 50 % force (N) |\n|---|");
+    md.push_str(&"---:|".repeat(s.forces_n.len() + 3));
     md.push('\n');
     for m in maps {
         md.push_str(&format!("| {} |", m.method));
@@ -343,7 +349,11 @@ pub fn push_markdown(maps: &[PushMap], opts: &EvalOptions) -> String {
         } else {
             String::new()
         };
-        md.push_str(&format!(" {:.1} | {env:.0}{note} |\n", 100.0 * m.overall));
+        md.push_str(&format!(
+            " {:.1} | {} | {env:.0}{note} |\n",
+            100.0 * m.overall,
+            crate::metrics::wilson95_pct(m.successes, m.trials)
+        ));
     }
     md.push_str("\nNo base or hip contact, payload or not (%):\n\n| Method |");
     for f in &s.forces_n {
@@ -514,6 +524,7 @@ mod tests {
         assert_eq!(m.by_force, vec![0.75, 0.375, 0.25]);
         assert_eq!(m.stood_by_force, m.by_force, "every failure here is a fall");
         assert!((m.overall - 11.0 / 24.0).abs() < 1e-6);
+        assert_eq!((m.successes, m.trials), (11, 24));
         assert_eq!(s.direction_deg(1), 90.0);
         let opts = EvalOptions {
             push: s.clone(),
@@ -521,5 +532,7 @@ mod tests {
         };
         let md = push_markdown(&[m], &opts);
         assert!(md.contains("| m | 75.0 | 37.5 | 25.0 |"), "{md}");
+        // 11 of 24: the Wilson interval 27.89–64.93 %
+        assert!(md.contains("| 45.8 | 27.9–64.9 |"), "{md}");
     }
 }

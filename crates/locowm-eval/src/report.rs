@@ -467,21 +467,22 @@ pub fn success_markdown(r: &Report<SuccessTrial>) -> String {
     let mut s = String::new();
     writeln!(
         s,
-        "Payload success: {} trial(s) per condition, seed {}, ramp {} s to {} m/s; success = 5 m with the payload above the base within 15 s; ramp drops retried and excluded; off lane = the base more than {} m sideways from its spawn point when it reached the feature band (on the bridge it then meets a full step or none, not the one-sided one), and on lane = the successes that arrived within it.\n",
+        "Payload success: {} trial(s) per condition, seed {}, ramp {} s to {} m/s; success = 5 m with the payload above the base within 15 s; ramp drops retried and excluded; off lane = the base more than {} m sideways from its spawn point when it reached the feature band (on the bridge it then meets a full step or none, not the one-sided one), and on lane = the successes that arrived within it; the 95 % CI is the Wilson score interval of the pooled rate over its counted trials (trial-to-trial spread only: one trained seed per method).\n",
         r.options.trials, r.options.seed, r.options.ramp_s, r.options.speed, crate::protocol::OFF_LANE_M
     )
     .unwrap();
-    s.push_str("| Terrain | Method | 25 % | 50 % | 75 % | 100 % | all (%) | on lane (%) | success / counted | off lane | drops | time-outs | ramp drops |\n");
-    s.push_str("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    s.push_str("| Terrain | Method | 25 % | 50 % | 75 % | 100 % | all (%) | all, 95 % CI | on lane (%) | success / counted | off lane | drops | time-outs | ramp drops |\n");
+    s.push_str("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for row in success_rows(r) {
         let t: Vec<String> = row.tier_pct.iter().map(|&v| fmt_pct(v)).collect();
         writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} / {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} / {} | {} | {} | {} | {} |",
             row.terrain,
             row.method,
             t.join(" | "),
             fmt_pct(row.all_pct),
+            crate::metrics::wilson95_pct(row.successes, row.counted),
             fmt_pct(row.on_lane_pct),
             row.successes,
             row.counted,
