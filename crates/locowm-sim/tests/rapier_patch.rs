@@ -1,14 +1,14 @@
 //! The vendored rapier's patches (vendor/rapier3d/LOCOWM-PATCH.md) on matrices shaped like the
 //! Go2-W's: 22 DoFs (6 for the floating base, 4 per leg), each link's Jacobian columns zero
-//! outside its ancestors'. The sparse mass-matrix products against nalgebra's dense `quadform`
-//! and `gemm_tr`, bit for bit; the tree-sparse mass-matrix inverse against hand-computed values
+//! outside its ancestors'. The sparse mass-matrix products against nalgebra's dense `quadform`,
+//! `gemm_tr` and `gemm` (the Coriolis term's), bit for bit; the tree-sparse mass-matrix inverse against hand-computed values
 //! and a double-precision dense solve.
 
 use locowm_sim::terrain::TerrainGrid;
 use locowm_sim::{Actuation, EnvConfig, Ground, RobotModel, World, default_urdf};
-use rapier3d::locowm_patch::{TreeLdl, nonzero_columns, sparse_gemm_tr, sparse_quadform};
+use rapier3d::locowm_patch::{TreeLdl, nonzero_columns, sparse_gemm_tr, sparse_gemm3, sparse_quadform};
 use rapier3d::math::Jacobian;
-use rapier3d::na::{DMatrix, SMatrix};
+use rapier3d::na::{DMatrix, Dyn, Matrix3, OMatrix, SMatrix, U3};
 
 const NDOFS: usize = 22;
 
@@ -98,6 +98,65 @@ fn sparse_mass_matrix_products_equal_nalgebras_dense_ones_bit_for_bit() {
         assert!(dense[(0, 0)] != 0.0 && dense[(21, 21)] != 0.0 && dense[(5, 21)] != 0.0);
         assert_eq!(dense[(6, 21)], 0.0, "two legs do not couple");
     }
+}
+
+#[test]
+fn the_coriolis_terms_column_restricted_gemm_equals_nalgebras_dense_one_bit_for_bit() {
+    // `update_mass_matrix`'s Coriolis products: a 3 × 22 accumulator times a 3 × 3 factor and a
+    // 3 × 22 matrix (an owned one, or the angular rows of a body Jacobian), both zero outside
+    // the link's ancestors' DoFs
+    let mut rng = Lcg(13);
+    let mut checked = 0;
+    for round in 0..20 {
+        for link in link_supports() {
+            let a = Matrix3::<f32>::from_fn(|_, _| rng.entry());
+            let alpha = rng.next() * 3.0;
+            let j = jacobian(&mut rng, &link);
+            let mut y0 = OMatrix::<f32, U3, Dyn>::zeros(NDOFS);
+            let mut b = OMatrix::<f32, U3, Dyn>::zeros(NDOFS);
+            for &c in &link {
+                for r in 0..3 {
+                    y0[(r, c)] = rng.entry();
+                    b[(r, c)] = rng.entry();
+                }
+            }
+            // β = 1 against an owned factor and against a Jacobian's angular rows
+            for beta_one_view in [false, true] {
+                let (mut dense, mut sparse) = (y0.clone(), y0.clone());
+                if beta_one_view {
+                    let bw = j.fixed_rows::<3>(3);
+                    dense.gemm(alpha, &a, &bw, 1.0);
+                    sparse_gemm3(&mut sparse, alpha, &a, &bw, 1.0, &link);
+                } else {
+                    dense.gemm(alpha, &a, &b, 1.0);
+                    sparse_gemm3(&mut sparse, alpha, &a, &b, 1.0, &link);
+                }
+                let (db, sb): (Vec<u32>, Vec<u32>) = (
+                    dense.iter().map(|v| v.to_bits()).collect(),
+                    sparse.iter().map(|v| v.to_bits()).collect(),
+                );
+                assert_eq!(db, sb, "round {round}, link {link:?}, view {beta_one_view}");
+                checked += 1;
+            }
+            // β = 0 into a cleared block of a 6-row matrix, as the caller does: the support's
+            // columns bit for bit, the rest zero in both (upstream's may be −0)
+            let mut dense = Jacobian::<f32>::from_fn(NDOFS, |_, _| rng.entry());
+            let mut sparse = Jacobian::<f32>::zeros(NDOFS);
+            dense.fixed_rows_mut::<3>(3).gemm(alpha, &a, &b, 0.0);
+            sparse_gemm3(&mut sparse.fixed_rows_mut::<3>(3), alpha, &a, &b, 0.0, &link);
+            for c in 0..NDOFS {
+                for r in 3..6 {
+                    let (d, s) = (dense[(r, c)], sparse[(r, c)]);
+                    if link.contains(&c) {
+                        assert_eq!(d.to_bits(), s.to_bits(), "round {round}, ({r}, {c})");
+                    } else {
+                        assert!(d == 0.0 && s.to_bits() == 0, "round {round}, ({r}, {c}): {d} {s}");
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(checked, 20 * 17 * 2);
 }
 
 #[test]
