@@ -3,40 +3,13 @@
 //! A measurement, not a check: our own code allocates nothing per step, rapier and parry do
 //! (docs/ARCHITECTURE.md, the invariants; docs/results.md, "Session 35: allocations in a step").
 //! The counting allocator counts only the main thread and the rayon pool's workers.
-#![allow(unsafe_code)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+// the workspace's counting allocator, shared with the nn and deploy allocation tests
+#[path = "../../locowm-nn/tests/common/mod.rs"]
+mod common;
 
+use common::{allocations, track_this_thread};
 use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, TerrainChoice, default_urdf};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static TRACKED: Cell<bool> = const { Cell::new(false) };
-}
-
-fn track_this_thread() {
-    TRACKED.with(|t| t.set(true));
-}
-
-// SAFETY: forwards every call to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if TRACKED.try_with(Cell::get).unwrap_or(false) {
-            ALLOCS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -89,11 +62,11 @@ fn main() {
             env.step(&a);
         }
         for round in 0..4 {
-            let before = ALLOCS.load(Ordering::SeqCst);
+            let before = allocations();
             for _ in 0..50 {
                 env.step(&a);
             }
-            let n = ALLOCS.load(Ordering::SeqCst) - before;
+            let n = allocations() - before;
             println!(
                 "round {round}: {n} allocations in 50 control steps of {robots} robots, {:.1} per robot and physics step",
                 n as f64 / (50 * robots * physics_steps) as f64
