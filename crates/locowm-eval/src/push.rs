@@ -288,6 +288,7 @@ pub fn push_map(method: &str, s: &PushSettings, trials: &[PushTrial]) -> PushMap
         })
         .collect();
     let total: usize = all.iter().flatten().sum();
+    let successes: usize = ok.iter().flatten().sum();
     PushMap {
         method: method.to_string(),
         directions_deg: (0..s.directions).map(|d| s.direction_deg(d)).collect(),
@@ -296,8 +297,8 @@ pub fn push_map(method: &str, s: &PushSettings, trials: &[PushTrial]) -> PushMap
         by_force,
         stood_by_force: (0..nf).map(|k| stood[k] as f32 / per_force[k].max(1) as f32).collect(),
         envelope,
-        overall: ok.iter().flatten().sum::<usize>() as f32 / total.max(1) as f32,
-        successes: ok.iter().flatten().sum(),
+        overall: successes as f32 / total.max(1) as f32,
+        successes,
         trials: total,
     }
 }
