@@ -9,6 +9,7 @@
 mod common;
 
 use common::{allocations, track_this_thread};
+use locowm_sim::spec::{ACTIONS, WHEEL_ACTION_SCALE};
 use locowm_sim::{EnvConfig, Go2wVecEnv, RobotModel, TerrainChoice, default_urdf};
 
 fn main() {
@@ -52,11 +53,10 @@ fn main() {
     pool.install(|| {
         let mut env = Go2wVecEnv::new(cfg, model, robots);
         env.reset(3);
-        let mut a = vec![0.0f32; robots * 16];
-        for k in 0..robots {
-            for w in 12..16 {
-                a[k * 16 + w] = 0.5; // wheels at 5 rad/s: the robots drive over new triangles
-            }
+        // the last four actions are the wheels: 5 rad/s, so the robots drive over new triangles
+        let mut a = vec![0.0f32; robots * ACTIONS];
+        for robot in a.chunks_mut(ACTIONS) {
+            robot[ACTIONS - 4..].fill(5.0 / WHEEL_ACTION_SCALE);
         }
         for _ in 0..150 {
             env.step(&a);
